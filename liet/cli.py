@@ -33,7 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
         try:
             mod = importlib.import_module(mod_name)
         except ModuleNotFoundError as e:
-            if e.name == mod_name:  # that package offers no commands (yet)
+            if e.name and mod_name.startswith(e.name):  # that package offers no commands
                 continue
             raise
         mod.register(sub)

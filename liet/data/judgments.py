@@ -1,0 +1,460 @@
+"""Human reflectance judgments: NTT-IID CSV and IIW JSON, one type for both.
+
+A judgment compares the albedo at two points of an image: point A (IIW: point 1) is
+darker, point B (point 2) is darker, or both are about equal (E); it carries a confidence
+weight ``w > 0`` (docs/EVALUATION.md).
+
+Encodings used throughout :mod:`liet.data.judgments` and :mod:`liet.eval`:
+
+- labels are ``int8`` codes: ``1`` = point A / 1 darker, ``2`` = point B / 2 darker,
+  ``0`` = about equal (E) -- see :data:`LABEL_E`, :data:`LABEL_A`, :data:`LABEL_B`;
+- points are stored as *normalised* coordinates ``(row, col)`` in [0, 1), one pixel
+  centre ``(r + 0.5) / rows``; at a resolution ``(height, width)`` a point maps to the
+  pixel ``[int(row * height), int(col * width)]`` (the IIW rule, exact at the reference
+  size). A CSV read with ``reference_size=None`` instead keeps its integer pixel
+  indices, which are then used as given at any requested size (bounds-checked).
+
+Sources:
+
+- NTT-IID CSV ``FileName,Ax,Ay,Bx,By,darker,weight`` (header required, columns in any
+  order); **x = ROW, y = COLUMN**, in pixels of a reference image of ``reference_size``
+  (default 500 x 600, NTT-IID's native size); ``darker`` in {A, B, E} (1 / 2 accepted).
+- IIW JSON ``<id>.json`` with ``intrinsic_points`` (x = column / width, y = row / height,
+  in [0, 1)) and ``intrinsic_comparisons`` (``darker`` "1" / "2" / "E", weight
+  ``darker_score``); comparisons with a non-opaque point are dropped.
+
+Judgments with a weight ``<= 0`` (including ``-0.0``) are dropped on load.
+
+Example:
+    >>> import numpy as np
+    >>> j = ImageJudgments.from_pixels("img", [[10, 20]], [[30, 40]], [LABEL_A], [0.5],
+    ...                                reference_size=(100, 200))
+    >>> j.pixels(100, 200)
+    (array([10]), array([20]), array([30]), array([40]))
+    >>> j.pixels(50, 100)   # half resolution
+    (array([5]), array([10]), array([15]), array([20]))
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "LABEL_E",
+    "LABEL_A",
+    "LABEL_B",
+    "NTT_IID_SIZE",
+    "ImageJudgments",
+    "Judgments",
+    "JudgmentFormatError",
+    "load_judgments",
+    "load_csv",
+    "load_iiw_json",
+    "write_csv",
+]
+
+LABEL_E = 0
+"""Label code: the two points have about equal albedo."""
+LABEL_A = 1
+"""Label code: point A (IIW point 1) is darker."""
+LABEL_B = 2
+"""Label code: point B (IIW point 2) is darker."""
+
+NTT_IID_SIZE: tuple[int, int] = (500, 600)
+"""(rows, columns) of the NTT-IID images, the reference of their CSV coordinates."""
+
+_CSV_COLUMNS = ("FileName", "Ax", "Ay", "Bx", "By", "darker", "weight")
+_LABEL_CODES = {"A": LABEL_A, "1": LABEL_A, "B": LABEL_B, "2": LABEL_B, "E": LABEL_E}
+_LABEL_NAMES = {LABEL_A: "A", LABEL_B: "B", LABEL_E: "E"}
+
+
+class JudgmentFormatError(ValueError):
+    """A judgment file is malformed; the message names the file and the line or key."""
+
+
+@dataclass(frozen=True, eq=False)
+class ImageJudgments:
+    """The judgments of one image, as parallel numpy arrays.
+
+    Attributes:
+        name: the image name (file stem).
+        points_a: (N, 2) float64 ``(row, col)`` of point A / 1; normalised in [0, 1)
+            when :attr:`normalized`, else integer pixel indices stored as floats.
+        points_b: (N, 2) float64, point B / 2, likewise.
+        labels: (N,) int8 codes (:data:`LABEL_A`, :data:`LABEL_B`, :data:`LABEL_E`).
+        weights: (N,) float64, all > 0.
+        normalized: whether the points are normalised (else pixels of the image as given).
+    """
+
+    name: str
+    points_a: np.ndarray
+    points_b: np.ndarray
+    labels: np.ndarray
+    weights: np.ndarray
+    normalized: bool = True
+
+    def __post_init__(self) -> None:
+        n = len(self.labels)
+        for field, arr, shape in (
+            ("points_a", self.points_a, (n, 2)),
+            ("points_b", self.points_b, (n, 2)),
+            ("weights", self.weights, (n,)),
+        ):
+            if arr.shape != shape:
+                raise ValueError(f"{self.name}: {field} must have shape {shape}, got {arr.shape}")
+
+    @classmethod
+    def from_pixels(
+        cls,
+        name: str,
+        points_a: Any,
+        points_b: Any,
+        labels: Any,
+        weights: Any,
+        reference_size: tuple[int, int] | None = None,
+    ) -> ImageJudgments:
+        """Build from integer ``(row, col)`` pixel coordinates.
+
+        Args:
+            name: image name.
+            points_a, points_b: (N, 2) ``(row, col)`` pixel indices.
+            labels: (N,) label codes (0 = E, 1 = A darker, 2 = B darker).
+            weights: (N,) weights; entries ``<= 0`` are dropped.
+            reference_size: ``(rows, cols)`` of the image the pixels refer to; ``None``
+                keeps them as pixels of the image as given (no rescaling).
+        """
+        pa = np.asarray(points_a, dtype=np.float64).reshape(-1, 2)
+        pb = np.asarray(points_b, dtype=np.float64).reshape(-1, 2)
+        lab = np.asarray(labels, dtype=np.int8).reshape(-1)
+        w = np.asarray(weights, dtype=np.float64).reshape(-1)
+        if not np.isin(lab, (LABEL_E, LABEL_A, LABEL_B)).all():
+            raise ValueError(f"{name}: labels must be 0 (E), 1 (A) or 2 (B)")
+        keep = w > 0
+        pa, pb, lab, w = pa[keep], pb[keep], lab[keep], w[keep]
+        if reference_size is not None:
+            ref = np.asarray(reference_size, dtype=np.float64)
+            pa, pb = (pa + 0.5) / ref, (pb + 0.5) / ref
+        return cls(name, pa, pb, lab, w, normalized=reference_size is not None)
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+    def pixels(self, height: int, width: int) -> tuple[np.ndarray, ...]:
+        """Pixel indices of both points at a resolution of ``height`` x ``width``.
+
+        Returns:
+            ``(rows_a, cols_a, rows_b, cols_b)``, each (N,) int64, inside the image.
+
+        Raises:
+            ValueError: un-normalised (pixel) coordinates outside ``height`` x ``width``.
+        """
+        if self.normalized:
+            size = np.array([height, width], dtype=np.float64)
+            pa = np.floor(self.points_a * size).astype(np.int64)
+            pb = np.floor(self.points_b * size).astype(np.int64)
+            hi = np.array([height - 1, width - 1])
+            pa, pb = np.clip(pa, 0, hi), np.clip(pb, 0, hi)
+        else:
+            pa, pb = self.points_a.astype(np.int64), self.points_b.astype(np.int64)
+            for p in (pa, pb):
+                if len(p) and (
+                    p.min() < 0 or p[:, 0].max() >= height or p[:, 1].max() >= width
+                ):
+                    raise ValueError(
+                        f"judgments of {self.name!r} have pixel coordinates up to "
+                        f"(row {int(p[:, 0].max())}, col {int(p[:, 1].max())}) outside the "
+                        f"{height} x {width} albedo; load them with the reference_size "
+                        "of the annotated images to rescale"
+                    )
+        return pa[:, 0], pa[:, 1], pb[:, 0], pb[:, 1]
+
+    def subset(self, keep: np.ndarray) -> ImageJudgments:
+        """The judgments selected by the boolean or index array ``keep``."""
+        return ImageJudgments(
+            self.name,
+            self.points_a[keep],
+            self.points_b[keep],
+            self.labels[keep],
+            self.weights[keep],
+            self.normalized,
+        )
+
+
+class Judgments(Mapping[str, ImageJudgments]):
+    """A judgment set: image name -> :class:`ImageJudgments` (a read-only mapping).
+
+    Args:
+        images: the per-image judgments (images without any valid judgment are dropped).
+        source: where the set was read from (for messages).
+    """
+
+    def __init__(self, images: Sequence[ImageJudgments] | Mapping[str, ImageJudgments],
+                 source: str = "") -> None:
+        items = images.values() if isinstance(images, Mapping) else images
+        self._images: dict[str, ImageJudgments] = {}
+        for j in items:
+            if j.name in self._images:
+                raise ValueError(f"duplicate image {j.name!r} in judgment set {source!r}")
+            if len(j):
+                self._images[j.name] = j
+        self.source = source
+
+    def __getitem__(self, name: str) -> ImageJudgments:
+        try:
+            return self._images[name]
+        except KeyError:
+            raise KeyError(f"no judgments for image {name!r} in {self.source or 'the set'}") from None
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._images)
+
+    def __len__(self) -> int:
+        return len(self._images)
+
+    @property
+    def names(self) -> list[str]:
+        """Sorted image names."""
+        return sorted(self._images)
+
+    @property
+    def num_judgments(self) -> int:
+        """Total number of (valid) judgments over all images."""
+        return sum(len(j) for j in self._images.values())
+
+    def pixels(self, name: str, height: int, width: int) -> tuple[np.ndarray, ...]:
+        """``self[name].pixels(height, width)``: ``(rows_a, cols_a, rows_b, cols_b)``."""
+        return self[name].pixels(height, width)
+
+    def __repr__(self) -> str:
+        return (
+            f"Judgments({len(self)} images, {self.num_judgments} judgments"
+            + (f", from {self.source!r})" if self.source else ")")
+        )
+
+
+def _parse_float(text: str, what: str, where: str) -> float:
+    try:
+        v = float(text)
+    except (TypeError, ValueError):
+        raise JudgmentFormatError(f"{where}: {what} {text!r} is not a number") from None
+    if not math.isfinite(v):
+        raise JudgmentFormatError(f"{where}: {what} {text!r} is not finite")
+    return v
+
+
+def load_csv(
+    path: str | os.PathLike, reference_size: tuple[int, int] | None = NTT_IID_SIZE
+) -> Judgments:
+    """Read an NTT-IID judgment CSV (``FileName,Ax,Ay,Bx,By,darker,weight``).
+
+    Args:
+        path: the CSV file.
+        reference_size: ``(rows, cols)`` of the annotated images (NTT-IID: 500 x 600);
+            ``None``: the coordinates are pixels of the images as given (the synthetic
+            data writes its CSV at each image's own size).
+
+    Raises:
+        JudgmentFormatError: a missing column, a non-numeric or out-of-range coordinate,
+            an unknown label or a non-finite weight, naming the file and line.
+    """
+    path = Path(path)
+    rows: dict[str, list[tuple[float, float, float, float, int, float]]] = {}
+    with open(path, newline="", encoding="utf-8-sig") as f:
+        reader = csv.reader(f)
+        header = next(reader, None)
+        if header is None:
+            raise JudgmentFormatError(f"{path}: empty file (expected a header {','.join(_CSV_COLUMNS)})")
+        header = [h.strip() for h in header]
+        missing = [c for c in _CSV_COLUMNS if c not in header]
+        if missing:
+            raise JudgmentFormatError(
+                f"{path}, line 1: header {header} lacks column(s) {missing}; "
+                f"expected {','.join(_CSV_COLUMNS)}"
+            )
+        idx = [header.index(c) for c in _CSV_COLUMNS]
+        for rec in reader:
+            where = f"{path}, line {reader.line_num}"
+            if not rec or all(not c.strip() for c in rec):
+                continue
+            if len(rec) < len(header):
+                raise JudgmentFormatError(
+                    f"{where}: {len(rec)} field(s), expected {len(header)} ({','.join(header)})"
+                )
+            name, ax, ay, bx, by, darker, weight = (rec[i].strip() for i in idx)
+            if not name:
+                raise JudgmentFormatError(f"{where}: empty FileName")
+            coords = []
+            for what, text in (("Ax", ax), ("Ay", ay), ("Bx", bx), ("By", by)):
+                v = _parse_float(text, what, where)
+                if v < 0 or v != int(v):
+                    raise JudgmentFormatError(f"{where}: {what} = {text!r} is not a pixel index")
+                if reference_size is not None:
+                    limit = reference_size[0] if what.endswith("x") else reference_size[1]
+                    if v >= limit:
+                        kind = "row" if what.endswith("x") else "column"
+                        raise JudgmentFormatError(
+                            f"{where}: {what} = {text} is outside the reference image "
+                            f"({kind} < {limit}; reference_size={tuple(reference_size)}; "
+                            "x is the ROW, y the COLUMN)"
+                        )
+                coords.append(v)
+            label = _LABEL_CODES.get(darker.upper())
+            if label is None:
+                raise JudgmentFormatError(f"{where}: darker = {darker!r}, expected A, B or E")
+            w = _parse_float(weight, "weight", where)
+            if w <= 0:  # includes -0.0
+                continue
+            rows.setdefault(name, []).append((*coords, label, w))
+    images = []
+    for name, recs in rows.items():
+        a = np.array(recs, dtype=np.float64)
+        images.append(
+            ImageJudgments.from_pixels(
+                name, a[:, 0:2], a[:, 2:4], a[:, 4].astype(np.int8), a[:, 5], reference_size
+            )
+        )
+    return Judgments(images, source=str(path))
+
+
+def load_iiw_json(path: str | os.PathLike, name: str | None = None) -> ImageJudgments:
+    """Read one IIW judgment file ``<id>.json``.
+
+    Args:
+        path: the JSON file.
+        name: the image name; default the file stem.
+
+    Returns:
+        The image's judgments (comparisons with weight ``<= 0`` or a non-opaque point dropped).
+
+    Raises:
+        JudgmentFormatError: invalid JSON, missing keys, unknown point ids or labels,
+            coordinates outside [0, 1), naming the file and the offending entry.
+    """
+    path = Path(path)
+    name = name or path.stem
+    try:
+        with open(path, encoding="utf-8") as f:
+            data = json.load(f)
+    except json.JSONDecodeError as e:
+        raise JudgmentFormatError(f"{path}, line {e.lineno}: invalid JSON: {e.msg}") from None
+    if not isinstance(data, dict):
+        raise JudgmentFormatError(f"{path}: expected a JSON object")
+    for key in ("intrinsic_points", "intrinsic_comparisons"):
+        if not isinstance(data.get(key), list):
+            raise JudgmentFormatError(f"{path}: missing list {key!r}")
+    points: dict[Any, tuple[float, float, bool]] = {}
+    for i, p in enumerate(data["intrinsic_points"]):
+        where = f"{path}, intrinsic_points[{i}]"
+        try:
+            pid, x, y = p["id"], p["x"], p["y"]
+        except (KeyError, TypeError):
+            raise JudgmentFormatError(f"{where}: needs keys 'id', 'x', 'y'") from None
+        opaque = bool(p.get("opaque", True))
+        x = _parse_float(x, "x", where)
+        y = _parse_float(y, "y", where)
+        if not (0 <= x < 1 and 0 <= y < 1):
+            raise JudgmentFormatError(f"{where}: x = {x}, y = {y} must lie in [0, 1)")
+        points[pid] = (y, x, opaque)
+    pa, pb, labels, weights = [], [], [], []
+    for i, c in enumerate(data["intrinsic_comparisons"]):
+        where = f"{path}, intrinsic_comparisons[{i}]"
+        try:
+            p1, p2, darker = c["point1"], c["point2"], c["darker"]
+            score = c["darker_score"]
+        except (KeyError, TypeError):
+            raise JudgmentFormatError(
+                f"{where}: needs keys 'point1', 'point2', 'darker', 'darker_score'"
+            ) from None
+        if score is None or darker is None:  # unanswered comparison
+            continue
+        w = _parse_float(score, "darker_score", where)
+        for pid in (p1, p2):
+            if pid not in points:
+                raise JudgmentFormatError(f"{where}: unknown point id {pid!r}")
+        label = _LABEL_CODES.get(str(darker).strip().upper())
+        if label is None or str(darker).strip().upper() in ("A", "B"):
+            raise JudgmentFormatError(f"{where}: darker = {darker!r}, expected '1', '2' or 'E'")
+        if w <= 0 or not (points[p1][2] and points[p2][2]):
+            continue
+        pa.append(points[p1][:2])
+        pb.append(points[p2][:2])
+        labels.append(label)
+        weights.append(w)
+    return ImageJudgments(
+        name,
+        np.array(pa, dtype=np.float64).reshape(-1, 2),
+        np.array(pb, dtype=np.float64).reshape(-1, 2),
+        np.array(labels, dtype=np.int8),
+        np.array(weights, dtype=np.float64),
+        normalized=True,
+    )
+
+
+def load_judgments(
+    path: str | os.PathLike, reference_size: tuple[int, int] | None = NTT_IID_SIZE
+) -> Judgments:
+    """Load a judgment set: an NTT-IID CSV, an IIW JSON file, or a folder of IIW JSON files.
+
+    Args:
+        path: ``*.csv`` (NTT-IID format), ``*.json`` (IIW, keyed by its stem), or a folder
+            whose ``*.json`` files are IIW judgments keyed by file stem.
+        reference_size: for CSV files, the ``(rows, cols)`` the pixel coordinates refer to
+            (default NTT-IID's 500 x 600); ``None`` = pixels of the images as given.
+            Ignored for IIW JSON (normalised coordinates).
+
+    Returns:
+        A :class:`Judgments` mapping image name -> :class:`ImageJudgments`.
+    """
+    path = Path(path)
+    if path.is_dir():
+        files = sorted(path.glob("*.json"))
+        if not files:
+            raise FileNotFoundError(
+                f"{path}: no IIW *.json judgment files in this folder (for an NTT-IID "
+                "folder pass the CSV file itself, e.g. judgments/all.csv)"
+            )
+        return Judgments([load_iiw_json(f) for f in files], source=str(path))
+    if not path.exists():
+        raise FileNotFoundError(f"judgment file {path} does not exist")
+    suffix = path.suffix.lower()
+    if suffix == ".csv":
+        return load_csv(path, reference_size)
+    if suffix == ".json":
+        return Judgments([load_iiw_json(path)], source=str(path))
+    raise JudgmentFormatError(f"{path}: unknown judgment format (expected .csv, .json or a folder)")
+
+
+def write_csv(judgments: Judgments, path: str | os.PathLike,
+              size: Mapping[str, tuple[int, int]] | tuple[int, int] | None = None) -> None:
+    """Write a judgment set as an NTT-IID CSV (x = ROW, y = COLUMN).
+
+    Args:
+        judgments: the set.
+        path: output file.
+        size: ``(rows, cols)`` to resolve normalised points at (one size for all images,
+            or per image name); required unless all points are already pixels.
+    """
+    with open(path, "w", newline="", encoding="utf-8") as f:
+        out = csv.writer(f)
+        out.writerow(_CSV_COLUMNS)
+        for name in judgments.names:
+            j = judgments[name]
+            if j.normalized:
+                if size is None:
+                    raise ValueError(f"write_csv needs a size to resolve the points of {name!r}")
+                h, w = size[name] if isinstance(size, Mapping) else size
+            else:
+                h, w = 1 << 30, 1 << 30
+            ra, ca, rb, cb = j.pixels(h, w)
+            for k in range(len(j)):
+                out.writerow([name, ra[k], ca[k], rb[k], cb[k],
+                              _LABEL_NAMES[int(j.labels[k])], repr(float(j.weights[k]))])

@@ -1,0 +1,561 @@
+"""One entry point for scoring albedos: judgments (WHDR, P/R/F) and dense ground truth.
+
+:func:`evaluate` scores predictions held in memory (name -> albedo), and
+:func:`evaluate_model` runs a model over a paired dataset folder (docs/DATA.md) and
+scores it. Both go through :class:`Evaluator`, which accumulates image by image so a
+whole test set never has to sit in memory.
+
+Result keys (one judgment set; with several sets, e.g. NTT-IID's ``all`` and
+``sampled``, each key is prefixed ``"<set>/"``):
+
+==========================  =====================================================
+``whdr``                    pooled over all judgments of the set (the default)
+``whdr_per_image``          mean of per-image WHDR (the IIW convention)
+``whdr_e``, ``whdr_non_e``  pooled WHDR on the E / on the non-E judgments
+``precision``, ``recall``   weighted macro P and R over {A, B, E}
+``f_score``                 weighted, mean of per-class F (the default F)
+``f_score_hm``              weighted, harmonic mean of macro P and macro R
+``*_unweighted``            the same four, each judgment counting 1
+``whdr_shadow_edge``        pooled WHDR on pairs straddling a cast-shadow edge
+                            (with ``shadow_masks``; ``n_shadow_edge`` pairs)
+``n_images``, ``n_judgments``  images / judgments scored
+``missing``                 images with judgments but no prediction
+                            (``missing_judgments``: their judgments,
+                            ``missing_images``: their names)
+==========================  =====================================================
+
+Dense keys (unprefixed, means over the images with ground truth):
+``si_mse_albedo``, ``si_lmse_albedo``, ``dssim_albedo`` (and ``*_shade`` with shades),
+``shadow_leakage`` (pooled over materials of all images), ``n_dense_images``.
+
+Domains: judgments are scored on the *linear* albedo (docs/EVALUATION.md), so
+predictions are decoded with ``encoding`` first (``"linear"``: as given; ``"srgb"``;
+``"gamma"``: pure 2.2 power). Dense metrics compare the decoded prediction with the
+ground truth decoded with ``gt_encoding`` (default: the same as ``encoding``), i.e. in
+the same domain as the data files when both are left at ``"linear"``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import torch
+
+from liet.data.judgments import LABEL_E, NTT_IID_SIZE, Judgments, load_judgments
+from liet.eval import dense
+from liet.eval.whdr import (
+    _to_float,
+    as_hwc,
+    classification_scores,
+    confusion_matrix,
+    gray_at,
+    linearize,
+    predict_labels,
+)
+
+__all__ = ["Evaluator", "evaluate", "evaluate_model", "list_split", "find_judgments"]
+
+JudgmentsArg = Judgments | Mapping[str, Judgments] | str | os.PathLike | None
+
+
+def _as_sets(
+    judgments: JudgmentsArg, reference_size: tuple[int, int] | None
+) -> tuple[dict[str, Judgments], bool]:
+    """Normalise the judgments argument to ``({set name: Judgments}, prefixed?)``."""
+    if judgments is None:
+        return {}, False
+    if isinstance(judgments, Judgments):
+        return {"": judgments}, False
+    if isinstance(judgments, (str, os.PathLike)):
+        return {"": load_judgments(judgments, reference_size)}, False
+    if isinstance(judgments, Mapping):
+        sets = {}
+        for k, v in judgments.items():
+            if not isinstance(v, Judgments):
+                v = load_judgments(v, reference_size)
+            sets[str(k)] = v
+        return sets, True
+    raise TypeError(f"judgments must be a Judgments, a mapping of them or a path, got {type(judgments)}")
+
+
+@dataclass
+class _SetAccumulator:
+    judgments: Judgments
+    true: list[np.ndarray] = field(default_factory=list)
+    pred: list[np.ndarray] = field(default_factory=list)
+    weight: list[np.ndarray] = field(default_factory=list)
+    straddle: list[np.ndarray] = field(default_factory=list)
+    per_image: list[float] = field(default_factory=list)
+    seen: set[str] = field(default_factory=set)
+    any_shadow: bool = False
+
+
+def _mask(x: Any, name: str) -> np.ndarray:
+    """(H, W) bool from a mask array / tensor (float > 0.5, uint8 > 127, bool)."""
+    a = as_hwc(x, name) if not (isinstance(x, np.ndarray) and x.dtype == np.bool_) else x
+    if a.ndim == 3:
+        a = a[..., 0]
+    if a.dtype == np.bool_:
+        return a
+    return _to_float(a) > 0.5
+
+
+def _resize(a: np.ndarray, h: int, w: int) -> np.ndarray:
+    """Resize an (H, W, C) float array to (h, w, C) (area when shrinking, else linear)."""
+    if a.shape[:2] == (h, w):
+        return a
+    interp = cv2.INTER_AREA if a.shape[0] > h and a.shape[1] > w else cv2.INTER_LINEAR
+    out = cv2.resize(a.astype(np.float32), (w, h), interpolation=interp)
+    return out.reshape(h, w, -1)
+
+
+class Evaluator:
+    """Accumulates the scores of predictions one image at a time.
+
+    Args:
+        judgments: a :class:`~liet.data.judgments.Judgments` set, a path to load one
+            from, a mapping ``{set name: Judgments or path}`` (keys prefixed
+            ``"<set>/"``), or ``None`` (dense metrics only).
+        delta: the WHDR ratio margin.
+        encoding: the predictions' encoding, ``"linear"``, ``"srgb"`` or ``"gamma"``.
+        gt_encoding: the ground truth's encoding; default ``encoding``.
+        reference_size: CSV reference size when ``judgments`` are paths (see
+            :func:`~liet.data.judgments.load_judgments`).
+        leakage_levels, leakage_min_pixels, leakage_margin: see
+            :func:`liet.eval.dense.shadow_leakage_terms`.
+        lmse_window: si-LMSE window as a fraction of the larger side.
+        ssim_window: DSSIM window size.
+
+    Example:
+        >>> import numpy as np
+        >>> from liet.data.judgments import ImageJudgments, Judgments
+        >>> j = Judgments([ImageJudgments.from_pixels("a", [[0, 0]], [[0, 1]], [1], [1.0], (1, 2))])
+        >>> ev = Evaluator(j)
+        >>> ev.add("a", np.array([[[0.2] * 3, [0.9] * 3]]))
+        >>> ev.result()["whdr"]
+        0.0
+    """
+
+    def __init__(
+        self,
+        judgments: JudgmentsArg = None,
+        *,
+        delta: float = 0.10,
+        encoding: str = "linear",
+        gt_encoding: str | None = None,
+        reference_size: tuple[int, int] | None = NTT_IID_SIZE,
+        leakage_levels: int = 16,
+        leakage_min_pixels: int = 50,
+        leakage_margin: int = 2,
+        lmse_window: float = 0.10,
+        ssim_window: int = 11,
+    ) -> None:
+        linearize(np.zeros(1), encoding)  # validates the names
+        linearize(np.zeros(1), gt_encoding or encoding)
+        sets, self._prefixed = _as_sets(judgments, reference_size)
+        self._sets = {k: _SetAccumulator(v) for k, v in sets.items()}
+        self.delta = delta
+        self.encoding = encoding
+        self.gt_encoding = gt_encoding or encoding
+        self.leakage = {"levels": leakage_levels, "min_pixels": leakage_min_pixels,
+                        "margin": leakage_margin}
+        self.lmse_window = lmse_window
+        self.ssim_window = ssim_window
+        self._dense: dict[str, list[float]] = {}
+        self._leak = [0.0, 0.0]
+        self._n_dense = 0
+
+    def wants(self, name: str) -> bool:
+        """Whether any judgment set holds judgments of image ``name``."""
+        return any(name in acc.judgments for acc in self._sets.values())
+
+    def add(
+        self,
+        name: str,
+        albedo: Any,
+        shade: Any = None,
+        *,
+        gt_albedo: Any = None,
+        gt_shade: Any = None,
+        shadow_mask: Any = None,
+        valid_mask: Any = None,
+    ) -> None:
+        """Score the prediction for image ``name``.
+
+        Args:
+            name: the image name (judgment key).
+            albedo: predicted albedo, (3, H, W) / (H, W, 3) tensor or array in [0, 1],
+                any resolution (judgment points resolve at its resolution).
+            shade: optional predicted shade, same conventions.
+            gt_albedo, gt_shade: optional ground truth (H', W'); the prediction is
+                resized to it for the dense metrics.
+            shadow_mask: optional (H', W') cast-shadow mask (bool, or > 0.5 / > 127).
+            valid_mask: optional (H', W') mask of the pixels the dense metrics count.
+        """
+        a = as_hwc(albedo, f"albedo of {name!r}")
+        shadow = None if shadow_mask is None else _mask(shadow_mask, f"shadow mask of {name!r}")
+        valid = None if valid_mask is None else _mask(valid_mask, f"valid mask of {name!r}")
+        for acc in self._sets.values():
+            if name not in acc.judgments or name in acc.seen:
+                continue
+            j = acc.judgments[name]
+            ra, ca, rb, cb = j.pixels(a.shape[0], a.shape[1])
+            l1 = gray_at(a, ra, ca, self.encoding)
+            l2 = gray_at(a, rb, cb, self.encoding)
+            pred = predict_labels(l1, l2, self.delta)
+            acc.true.append(j.labels)
+            acc.pred.append(pred)
+            acc.weight.append(j.weights)
+            acc.per_image.append(float(np.sum(j.weights * (pred != j.labels)) / np.sum(j.weights)))
+            if shadow is not None:
+                acc.straddle.append(dense.shadow_straddle(j, shadow))
+                acc.any_shadow = True
+            else:
+                acc.straddle.append(np.zeros(len(j), dtype=bool))
+            acc.seen.add(name)
+        if gt_albedo is not None or gt_shade is not None:
+            self._add_dense(a, shade, gt_albedo, gt_shade, shadow, valid)
+
+    def _add_dense(self, a, shade, gt_albedo, gt_shade, shadow, valid) -> None:
+        self._n_dense += 1
+        for kind, pred, gt in (("albedo", a, gt_albedo), ("shade", shade, gt_shade)):
+            if pred is None or gt is None:
+                continue
+            t = linearize(_to_float(as_hwc(gt, f"ground-truth {kind}")), self.gt_encoding)
+            p = _to_float(as_hwc(pred, f"predicted {kind}"), np.float32)
+            p = linearize(_resize(p, *t.shape[:2]).astype(np.float64), self.encoding)
+            if p.shape[-1] != t.shape[-1]:
+                p = np.broadcast_to(p.mean(-1, keepdims=True) if p.shape[-1] == 3 else p, t.shape)
+            self._dense.setdefault(f"si_mse_{kind}", []).append(dense.si_mse(p, t, valid))
+            self._dense.setdefault(f"si_lmse_{kind}", []).append(
+                dense.si_lmse(p, t, valid, self.lmse_window)
+            )
+            self._dense.setdefault(f"dssim_{kind}", []).append(
+                dense.dssim(p, t, valid, self.ssim_window)
+            )
+            if kind == "albedo" and shadow is not None:
+                if shadow.shape != t.shape[:2]:
+                    raise ValueError(
+                        f"shadow mask {shadow.shape} and ground-truth albedo {t.shape[:2]} differ in size"
+                    )
+                num, den = dense.shadow_leakage_terms(
+                    np.maximum(dense.gray(p), 1e-10), t, shadow, valid, **self.leakage
+                )
+                self._leak[0] += num
+                self._leak[1] += den
+
+    def result(self, strict: bool = False) -> dict[str, Any]:
+        """All figures so far (see the module docstring for the keys).
+
+        Args:
+            strict: raise ``KeyError`` when some judged image got no prediction.
+        """
+        out: dict[str, Any] = {}
+        for set_name, acc in self._sets.items():
+            prefix = f"{set_name}/" if self._prefixed else ""
+            missing = sorted(set(acc.judgments) - acc.seen)
+            if strict and missing:
+                shown = ", ".join(missing[:10]) + (" ..." if len(missing) > 10 else "")
+                raise KeyError(
+                    f"{len(missing)} image(s) with judgments in {acc.judgments.source or 'the set'} "
+                    f"have no prediction: {shown}"
+                )
+            out.update({prefix + k: v for k, v in self._set_scores(acc).items()})
+            out[prefix + "missing"] = len(missing)
+            out[prefix + "missing_judgments"] = sum(len(acc.judgments[n]) for n in missing)
+            out[prefix + "missing_images"] = missing
+        for k, v in self._dense.items():
+            vals = [x for x in v if not math.isnan(x)]
+            out[k] = float(np.mean(vals)) if vals else float("nan")
+        if self._n_dense:
+            out["shadow_leakage"] = self._leak[0] / self._leak[1] if self._leak[1] > 0 else float("nan")
+            out["n_dense_images"] = self._n_dense
+        return out
+
+    def _set_scores(self, acc: _SetAccumulator) -> dict[str, Any]:
+        nan = float("nan")
+        if not acc.true:
+            return {"whdr": nan, "whdr_per_image": nan, "whdr_e": nan, "whdr_non_e": nan,
+                    "precision": nan, "recall": nan, "f_score": nan, "f_score_hm": nan,
+                    "n_images": 0, "n_judgments": 0}
+        true, pred, w = (np.concatenate(x) for x in (acc.true, acc.pred, acc.weight))
+        wrong = (true != pred).astype(np.float64)
+
+        def pooled(sel: np.ndarray) -> float:
+            s = w[sel].sum()
+            return float((w[sel] * wrong[sel]).sum() / s) if s > 0 else nan
+
+        every = np.ones(len(true), dtype=bool)
+        out: dict[str, Any] = {
+            "whdr": pooled(every),
+            "whdr_per_image": float(np.mean(acc.per_image)),
+            "whdr_e": pooled(true == LABEL_E),
+            "whdr_non_e": pooled(true != LABEL_E),
+        }
+        out.update(classification_scores(confusion_matrix(true, pred, w)))
+        unweighted = classification_scores(confusion_matrix(true, pred))
+        out.update({f"{k}_unweighted": v for k, v in unweighted.items()})
+        if acc.any_shadow:  # images without a shadow mask add no straddling pair
+            st = np.concatenate(acc.straddle)
+            out["whdr_shadow_edge"] = pooled(st)
+            out["n_shadow_edge"] = int(st.sum())
+        out["n_images"] = len(acc.seen)
+        out["n_judgments"] = len(true)
+        return out
+
+
+def evaluate(
+    albedos: Mapping[str, Any],
+    judgments: JudgmentsArg = None,
+    encoding: str = "linear",
+    *,
+    delta: float = 0.10,
+    strict: bool = False,
+    gt_albedo: Mapping[str, Any] | None = None,
+    gt_shade: Mapping[str, Any] | None = None,
+    shades: Mapping[str, Any] | None = None,
+    shadow_masks: Mapping[str, Any] | None = None,
+    valid_masks: Mapping[str, Any] | None = None,
+    gt_encoding: str | None = None,
+    reference_size: tuple[int, int] | None = NTT_IID_SIZE,
+    **options: Any,
+) -> dict[str, Any]:
+    """Score predicted albedos against judgments and, optionally, dense ground truth.
+
+    Args:
+        albedos: image name -> predicted albedo, (3, H, W) / (H, W, 3) torch tensor or
+            numpy array in [0, 1] (uint8 / uint16 codes accepted), any resolution.
+        judgments: a judgment set from :func:`liet.eval.load_judgments`, a path, or a
+            mapping ``{"all": ..., "sampled": ...}`` (keys then prefixed ``"all/"``...).
+        encoding: the predictions' encoding: ``"linear"`` (model outputs, default),
+            ``"srgb"`` or ``"gamma"`` (pure 2.2 power) for albedos read from 8-bit files.
+        delta: the WHDR ratio margin (0.10).
+        strict: raise ``KeyError`` if an image with judgments has no prediction
+            (otherwise it is counted in ``missing``).
+        gt_albedo, gt_shade: optional name -> ground truth (same conventions).
+        shades: optional name -> predicted shade (for the shade dense metrics).
+        shadow_masks: optional name -> cast-shadow mask, for ``whdr_shadow_edge`` and
+            ``shadow_leakage``.
+        valid_masks: optional name -> mask of the pixels the dense metrics count.
+        gt_encoding: the ground truth's encoding (default ``encoding``).
+        reference_size: CSV reference size when ``judgments`` is a path.
+        **options: passed to :class:`Evaluator` (``leakage_levels``, ``lmse_window``...).
+
+    Returns:
+        A flat dict of figures (see :mod:`liet.eval.evaluate`).
+
+    Example:
+        >>> import numpy as np
+        >>> from liet.data.judgments import ImageJudgments, Judgments
+        >>> j = Judgments([ImageJudgments.from_pixels("a", [[0, 0]], [[0, 1]], [2], [1.0], (1, 2)),
+        ...                ImageJudgments.from_pixels("b", [[0, 0]], [[0, 1]], [0], [1.0], (1, 2))])
+        >>> r = evaluate({"a": np.ones((1, 2, 3))}, j)
+        >>> r["whdr"], r["missing"], r["missing_images"]
+        (1.0, 1, ['b'])
+    """
+    ev = Evaluator(judgments, delta=delta, encoding=encoding, gt_encoding=gt_encoding,
+                   reference_size=reference_size, **options)
+    gt_albedo, gt_shade = gt_albedo or {}, gt_shade or {}
+    shades, shadow_masks, valid_masks = shades or {}, shadow_masks or {}, valid_masks or {}
+    for name, albedo in albedos.items():
+        if not (ev.wants(name) or name in gt_albedo or name in gt_shade):
+            continue
+        ev.add(name, albedo, shades.get(name), gt_albedo=gt_albedo.get(name),
+               gt_shade=gt_shade.get(name), shadow_mask=shadow_masks.get(name),
+               valid_mask=valid_masks.get(name))
+    return ev.result(strict=strict)
+
+
+# ----------------------------------------------------------------------------- dataset folders
+
+_JUDGMENT_FILES = (("all", "all.csv"), ("sampled", "extracted.csv"))
+
+
+def _read(path: Path, flags: int = cv2.IMREAD_UNCHANGED) -> np.ndarray:
+    a = cv2.imread(str(path), flags)
+    if a is None:
+        raise OSError(f"cannot read image {path}")
+    return a
+
+
+def _read_rgb(path: Path) -> np.ndarray:
+    """(H, W, 3) float32 in [0, 1] from an 8- or 16-bit file."""
+    a = _read(path)
+    if a.ndim == 2:
+        a = np.repeat(a[..., None], 3, axis=-1)
+    a = cv2.cvtColor(a[..., :3], cv2.COLOR_BGR2RGB)
+    return _to_float(a, np.float32)
+
+
+def _read_gray(path: Path) -> np.ndarray:
+    """(H, W) float32 in [0, 1] from an 8/16-bit image or a float ``.npy`` map."""
+    if path.suffix == ".npy":
+        a = np.load(path).astype(np.float32)
+        return a.reshape(a.shape[-2:])
+    a = _read(path)
+    if a.ndim == 3:
+        a = a[..., 0]
+    return _to_float(a, np.float32)
+
+
+def list_split(root: str | os.PathLike, split: str | None = "test") -> list[str]:
+    """The image names of ``split`` in a paired dataset folder.
+
+    ``<root>/splits/<split>.txt`` when it exists; with no ``splits/`` folder at all,
+    every ``<root>/image/*.png`` (so an evaluation-only folder works with any split);
+    ``split=None`` also means every image.
+    """
+    root = Path(root)
+    split_file = root / "splits" / f"{split}.txt"
+    if split is not None and split_file.exists():
+        return [n.strip() for n in split_file.read_text().splitlines() if n.strip()]
+    if split is not None and (root / "splits").is_dir():
+        raise FileNotFoundError(f"{split_file} does not exist")
+    names = sorted(p.stem for p in (root / "image").glob("*.png"))
+    if not names:
+        raise FileNotFoundError(f"no images in {root / 'image'}")
+    return names
+
+
+def find_judgments(
+    root: str | os.PathLike, reference_size: tuple[int, int] | None = None
+) -> dict[str, Judgments]:
+    """``{"all": ..., "sampled": ...}`` from ``<root>/judgments/{all,extracted}.csv`` (those present)."""
+    folder = Path(root) / "judgments"
+    return {
+        key: load_judgments(folder / fname, reference_size)
+        for key, fname in _JUDGMENT_FILES
+        if (folder / fname).exists()
+    }
+
+
+def _restrict(j: Judgments, names: Iterable[str]) -> Judgments:
+    keep = set(names)
+    return Judgments([j[n] for n in j if n in keep], source=j.source)
+
+
+def _batches(root: Path, names: list[str], batch_size: int, lidar: bool) -> Iterator[tuple]:
+    """Runs of same-size images: ``(names, image (B,3,H,W), lidar, mask)``."""
+    batch: list[tuple[str, np.ndarray, Any, Any]] = []
+
+    def emit():
+        img = torch.from_numpy(np.stack([b[1] for b in batch])).permute(0, 3, 1, 2)
+        lid = msk = None
+        if lidar:
+            lid = torch.from_numpy(np.stack([b[2] for b in batch]))[:, None]
+            msk = torch.from_numpy(np.stack([b[3] for b in batch]))[:, None]
+        return [b[0] for b in batch], img, lid, msk
+
+    for name in names:
+        image = _read_rgb(root / "image" / f"{name}.png")
+        lid = msk = None
+        if lidar:
+            lpath = root / "lidar" / f"{name}.png"
+            if not lpath.exists() and (root / "lidar" / f"{name}.npy").exists():
+                lpath = root / "lidar" / f"{name}.npy"
+            lid = _read_gray(lpath)
+            mpath = root / "mask" / f"{name}.png"
+            msk = (_read_gray(mpath) > 127 / 255) if mpath.exists() else (lid > 0)
+            msk = msk.astype(np.float32)
+        if batch and (len(batch) >= batch_size or batch[0][1].shape != image.shape):
+            yield emit()
+            batch = []
+        batch.append((name, image, lid, msk))
+    if batch:
+        yield emit()
+
+
+def evaluate_model(
+    model: torch.nn.Module,
+    root: str | os.PathLike,
+    split: str | None = "test",
+    *,
+    batch_size: int = 1,
+    device: str | torch.device = "cpu",
+    judgments: JudgmentsArg = None,
+    encoding: str = "linear",
+    delta: float = 0.10,
+    reference_size: tuple[int, int] | None = None,
+    strict: bool = False,
+    dense_metrics: bool = True,
+    **options: Any,
+) -> dict[str, Any]:
+    """Run ``model`` over a paired dataset folder and score it.
+
+    Reads ``<root>/image/<name>.png`` (8-bit, /255) for the names of ``split`` (see
+    :func:`list_split`) and, when ``model.needs_lidar``, ``<root>/lidar/<name>.png``
+    (16-bit, /65535; ``.npy`` accepted) with ``<root>/mask/<name>.png`` > 127 (default
+    lidar > 0); calls ``model.decompose(image, lidar, mask)``; scores the albedos with
+    the judgments (default: ``<root>/judgments/all.csv`` and ``extracted.csv`` as the
+    ``"all"`` and ``"sampled"`` sets, restricted to the split) and, where
+    ``<root>/albedo``, ``<root>/shade`` and ``<root>/shadow`` exist, the dense metrics.
+
+    Domains: the model sees the image as stored in the files, and its outputs are
+    compared in that same domain. ``encoding`` says how to read the *outputs*:
+    ``"linear"`` (default) takes them as given -- as the LIET paper scores models on
+    NTT-IID -- and the ground-truth files are then compared as stored too (for the
+    synthetic data: gamma-2.2 values); ``"gamma"`` / ``"srgb"`` decode outputs and
+    ground truth to linear light before every metric.
+
+    Args:
+        model: a :class:`~liet.models.base.DecompositionModel` (moved to ``device``).
+        root: the dataset folder.
+        split: the split name, or ``None`` for every image.
+        batch_size: images per ``decompose`` call (runs of same-size images).
+        device: where the model runs.
+        judgments: override the folder's judgments (a path, a set, or a mapping of sets).
+        encoding: see above.
+        delta: the WHDR ratio margin.
+        reference_size: the CSV reference size; ``None`` (default) = pixels of the
+            images in ``<root>/image`` (true of the synthetic data, and of NTT-IID at its
+            native 500 x 600); pass ``(500, 600)`` for resized NTT-IID images.
+        strict: raise if a judged image of the split has no prediction.
+        dense_metrics: read the ground truth when present.
+        **options: passed to :class:`Evaluator`.
+
+    Returns:
+        The figures of :func:`evaluate`, plus ``n_scored_images``.
+    """
+    root = Path(root)
+    names = list_split(root, split)
+    if judgments is None:
+        sets: JudgmentsArg = {k: _restrict(v, names) for k, v in find_judgments(root, reference_size).items()}
+    else:
+        parsed, prefixed = _as_sets(judgments, reference_size)
+        parsed = {k: _restrict(v, names) for k, v in parsed.items()}
+        sets = parsed if prefixed else parsed[""]
+    ev = Evaluator(sets, delta=delta, encoding=encoding, **options)
+    dirs = {k: root / k for k in ("albedo", "shade", "shadow")}
+    has = {k: dense_metrics and d.is_dir() for k, d in dirs.items()}
+    needs_lidar = bool(getattr(model, "needs_lidar", False))
+    if isinstance(model, torch.nn.Module):
+        model.to(device)
+    count = 0
+    for batch_names, image, lidar, mask in _batches(root, names, batch_size, needs_lidar):
+        image = image.to(device)
+        if needs_lidar:
+            albedo, shade = model.decompose(image, lidar.to(device), mask.to(device))
+        else:
+            albedo, shade = model.decompose(image)
+        albedo = albedo.detach().float().cpu()
+        shade = shade.detach().float().cpu()
+        for i, name in enumerate(batch_names):
+            gt = {}
+            for k in ("albedo", "shade"):
+                p = dirs[k] / f"{name}.png"
+                gt[k] = _read_rgb(p) if has[k] and p.exists() else None
+            p = dirs["shadow"] / f"{name}.png"
+            shadow = (_read_gray(p) > 127 / 255) if has["shadow"] and p.exists() else None
+            ev.add(name, albedo[i], shade[i], gt_albedo=gt["albedo"], gt_shade=gt["shade"],
+                   shadow_mask=shadow)
+            count += 1
+    out = ev.result(strict=strict)
+    out["n_scored_images"] = count
+    return out

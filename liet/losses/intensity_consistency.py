@@ -1,0 +1,115 @@
+"""Intensity consistency loss of IID-LI (Sato et al., CVPR 2023).
+
+LiDAR intensity measures surface reflectance at the laser's wavelength, independent of
+sunlight, so the gray-scaled albedo should follow it on the pixels with a LiDAR return:
+``mean over observed points of |gray(x_RI) - x_L|`` (liet's reading of the abstract,
+REFERENCE.md sec. 7). With ``normalize=True`` both maps are first instance-normalised
+per image over the observed points, so only their relative pattern is compared.
+"""
+
+from __future__ import annotations
+
+import kornia
+from torch import Tensor, nn
+
+from liet.losses._utils import (
+    Reduction,
+    check_batch_spatial,
+    check_mask,
+    check_reduction,
+    check_shape,
+    instance_normalize,
+    masked_reduce,
+)
+
+__all__ = ["IntensityConsistencyLoss", "intensity_consistency_loss"]
+
+
+def intensity_consistency_loss(
+    albedo: Tensor,
+    lidar: Tensor,
+    mask: Tensor,
+    normalize: bool = False,
+    eps: float = 1e-5,
+    reduction: Reduction = "mean",
+) -> Tensor:
+    r"""Masked L1 between the gray-scaled albedo and the LiDAR intensity.
+
+    Args:
+        albedo: albedo ``(B, 3, H, W)`` (gray-scaled with BT.601 luma,
+            :func:`kornia.color.rgb_to_grayscale`) or ``(B, 1, H, W)``, in ``[0, 1]``.
+        lidar: LiDAR intensity ``(B, 1, H, W)`` in ``[0, 1]``; values off the mask are ignored.
+        mask: observed points ``(B, 1, H, W)`` in ``{0, 1}`` (bool accepted).
+        normalize: instance-normalise both maps per image over the observed points
+            (zero mean, unit variance; ``eps`` inside the square root) before comparing.
+        eps: added to the variance inside the square root when ``normalize``.
+        reduction: ``"mean"`` (default; over the observed points of the whole batch) |
+            ``"sum"`` | ``"none"`` (the ``(B, 1, H, W)`` distance map, zero off the mask).
+
+    Returns:
+        A scalar, or the distance map for ``reduction="none"``; 0 with a zero gradient when
+        the mask is empty.
+
+    Raises:
+        ValueError: on shapes other than the above or mismatched ``B, H, W``.
+
+    Example:
+        >>> import torch
+        >>> albedo = torch.full((1, 3, 1, 2), 0.5)
+        >>> lidar = torch.tensor([[[[0.25, 1.0]]]])
+        >>> intensity_consistency_loss(albedo, lidar, torch.tensor([[[[1.0, 0.0]]]]))
+        tensor(0.2500)
+    """
+    check_reduction(reduction)
+    if not eps > 0:
+        raise ValueError(f"eps must be positive, got {eps}")
+    check_shape(albedo, "albedo", ("B", 3, "H", "W"), ("B", 1, "H", "W"))
+    check_shape(lidar, "lidar", ("B", 1, "H", "W"))
+    mask = check_mask(mask, "mask", albedo, ("B", 1, "H", "W"))
+    check_batch_spatial(albedo, lidar, "albedo", "lidar")
+    check_batch_spatial(albedo, mask, "albedo", "mask")
+
+    gray = kornia.color.rgb_to_grayscale(albedo) if albedo.shape[1] == 3 else albedo
+    if normalize:
+        gray = instance_normalize(gray * mask, eps, mask)
+        lidar = instance_normalize(lidar * mask, eps, mask)
+    return masked_reduce((gray - lidar).abs(), mask, reduction)
+
+
+class IntensityConsistencyLoss(nn.Module):
+    """Module form of :func:`intensity_consistency_loss` (IID-LI).
+
+    Call as ``loss(albedo, lidar, mask)``.
+
+    Args:
+        normalize: instance-normalise both maps over the observed points first.
+        eps: added to the variance inside the square root when ``normalize``.
+        reduction: ``"mean"`` (default) | ``"sum"`` | ``"none"``.
+
+    Example:
+        >>> import torch
+        >>> lidar = torch.rand(2, 1, 8, 8)
+        >>> albedo = (0.5 * lidar + 0.25).expand(2, 3, 8, 8)
+        >>> mask = torch.rand(2, 1, 8, 8) > 0.3
+        >>> bool(IntensityConsistencyLoss(normalize=True)(albedo, lidar, mask) < 1e-3)
+        True
+    """
+
+    def __init__(
+        self, normalize: bool = False, eps: float = 1e-5, reduction: Reduction = "mean"
+    ) -> None:
+        super().__init__()
+        check_reduction(reduction)
+        if not eps > 0:
+            raise ValueError(f"eps must be positive, got {eps}")
+        self.normalize = normalize
+        self.eps = eps
+        self.reduction = reduction
+
+    def forward(self, albedo: Tensor, lidar: Tensor, mask: Tensor) -> Tensor:
+        return intensity_consistency_loss(
+            albedo, lidar, mask, self.normalize, self.eps, self.reduction
+        )
+
+    def extra_repr(self) -> str:
+        return f"normalize={self.normalize}, eps={self.eps}, reduction={self.reduction!r}"

@@ -1,0 +1,59 @@
+"""IID-LI's LiDAR intensity densification module (REFERENCE.md sec. 7).
+
+A small U-Net on [sparse intensity, mask, RGB] with a sigmoid output. It is trained
+jointly with the model by a masked L1 on observed points that were hidden from its
+input (``liet.losses.DensificationLoss``), so the task is not the identity.
+
+Example:
+    >>> import torch
+    >>> from liet.models.densifier import DensificationUNet
+    >>> net = DensificationUNet(width=8)
+    >>> lidar, mask, rgb = torch.rand(1, 1, 32, 32), torch.ones(1, 1, 32, 32), torch.rand(1, 3, 32, 32)
+    >>> net(lidar, mask, rgb).shape
+    torch.Size([1, 1, 32, 32])
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from .layers import ConvBlock
+
+__all__ = ["DensificationUNet"]
+
+
+class DensificationUNet(nn.Module):
+    """Two-level U-Net, ``width`` -> 2 ``width`` -> 4 ``width`` channels, zero padding.
+
+    Args:
+        width: channels of the first level.
+
+    Shapes:
+        lidar (B, 1, H, W) in [0, 1], mask (B, 1, H, W) in {0, 1}, image (B, 3, H, W) in
+        [0, 1], H and W multiples of 4 -> predicted dense intensity (B, 1, H, W) in (0, 1).
+    """
+
+    def __init__(self, width: int = 32, activ: str = "relu") -> None:
+        super().__init__()
+        w = width
+
+        def block(i: int, o: int, stride: int = 1) -> ConvBlock:
+            k = 4 if stride == 2 else 3
+            return ConvBlock(i, o, k, stride, 1, norm="none", activ=activ, pad_type="zero")
+
+        self.enc0 = nn.Sequential(block(5, w), block(w, w))
+        self.enc1 = nn.Sequential(block(w, 2 * w, 2), block(2 * w, 2 * w))
+        self.enc2 = nn.Sequential(block(2 * w, 4 * w, 2), block(4 * w, 4 * w))
+        self.dec1 = nn.Sequential(block(6 * w, 2 * w), block(2 * w, 2 * w))
+        self.dec0 = nn.Sequential(block(3 * w, w), block(w, w))
+        self.head = nn.Conv2d(w, 1, 1)
+
+    def forward(self, lidar: Tensor, mask: Tensor, image: Tensor) -> Tensor:
+        x0 = self.enc0(torch.cat([lidar * mask, mask, image], 1))
+        x1 = self.enc1(x0)
+        x2 = self.enc2(x1)
+        y1 = self.dec1(torch.cat([F.interpolate(x2, scale_factor=2.0, mode="nearest"), x1], 1))
+        y0 = self.dec0(torch.cat([F.interpolate(y1, scale_factor=2.0, mode="nearest"), x0], 1))
+        return torch.sigmoid(self.head(y0))

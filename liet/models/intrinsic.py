@@ -1,0 +1,257 @@
+"""The generic intrinsic-decomposition GAN that USI3D, IID-LI and LIET are built from.
+
+A model is a set of *domains* (I = image, L = LiDAR intensity, R = albedo, S = shade),
+each with its own content encoder ``E^c_X``, style encoder ``E^p_X`` and generator
+``G_X``; style *mappings* ``f_X`` from one domain's style code to the codes of
+others; *discriminators* ``D_X``; and optionally USI3D's inverse mapping (merger) and
+IID-LI's densification module. An :class:`Architecture` says which of these a model
+has; the parts come from the registries, so swapping one is a config change.
+
+Inference (:meth:`IntrinsicModel.decompose`) uses only the image path:
+``c_I, p_I = E_I(x_I)``, ``p_RI, p_SI = f_I(p_I)``, albedo = G_R(c_I, p_RI),
+shade = G_S(c_I, p_SI).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+from . import _value_range
+from ._init import init_discriminator_, init_generator_
+from ._registry import DISCRIMINATORS, ENCODERS, GENERATORS, MAPPINGS
+from .base import DecompositionModel
+from .config import ModelConfig
+from .densifier import DensificationUNet
+
+__all__ = ["Architecture", "Domain", "IntrinsicModel"]
+
+
+@dataclass(frozen=True)
+class Architecture:
+    """Which parts a model has.
+
+    Attributes:
+        domains: domain name -> channels of its images (network side).
+        mappings: source domain -> target domains of its style mapping, in code order.
+        discriminators: domains that have a discriminator.
+        merger: whether the model has USI3D's inverse mapping (R, S -> I).
+        densifier: whether domain I is RGB + densified LiDAR (IID-LI).
+    """
+
+    domains: dict[str, int]
+    mappings: dict[str, tuple[str, ...]]
+    discriminators: tuple[str, ...]
+    merger: bool = False
+    densifier: bool = False
+    notes: dict[str, Any] = field(default_factory=dict)
+
+
+class Domain(nn.Module):
+    """One domain's content encoder, style encoder and generator (decoder + AdaIN MLP)."""
+
+    def __init__(self, content_encoder: nn.Module, style_encoder: nn.Module, generator: nn.Module):
+        super().__init__()
+        self.content_encoder = content_encoder
+        self.style_encoder = style_encoder
+        self.generator = generator
+
+    def encode(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        return self.content_encoder(x), self.style_encoder(x)
+
+    def decode(self, content: Tensor, style: Tensor) -> Tensor:
+        return self.generator(content, style)
+
+
+class IntrinsicModel(DecompositionModel):
+    """A model assembled from registry parts according to an :class:`Architecture`.
+
+    Args:
+        name: registry name of the model ("usi3d", "liet", "iid_li", ...).
+        arch: the parts it has.
+        config: sizes and part names.
+
+    All ``encode``/``decode``/``discriminate`` methods work in network space (see
+    :meth:`to_network`); ``decompose`` takes and returns [0, 1].
+    """
+
+    size_multiple = 4
+
+    def __init__(self, name: str, arch: Architecture, config: ModelConfig) -> None:
+        super().__init__()
+        self.arch = arch
+        self.cfg = config
+        self.name = name
+        self.needs_lidar = arch.densifier
+        self.size_multiple = 2**config.n_downsample
+        c = config.to_dict()
+        self.domains = nn.ModuleDict(
+            {
+                d: Domain(
+                    ENCODERS.build(config.content_encoder, in_ch=ch, **c),
+                    ENCODERS.build(config.style_encoder, in_ch=ch, **c),
+                    GENERATORS.build(config.generator, out_ch=ch, **c),
+                )
+                for d, ch in arch.domains.items()
+            }
+        )
+        self.mappings = nn.ModuleDict(
+            {
+                src: MAPPINGS.build(config.mapping, targets=tuple(targets), **c)
+                for src, targets in arch.mappings.items()
+            }
+        )
+        self.merger = MAPPINGS.build(config.merger, **c) if arch.merger else None
+        self.densifier = (
+            DensificationUNet(config.densifier_width, config.activ) if arch.densifier else None
+        )
+        self.discriminators = nn.ModuleDict(
+            {d: DISCRIMINATORS.build(config.discriminator, in_ch=arch.domains[d], **c)
+             for d in arch.discriminators}
+        )
+        self.reset_parameters()
+
+    # ----------------------------------------------------------------- metadata
+    @property
+    def config(self) -> dict[str, Any]:
+        """JSON-able config: ``{"name": ..., **ModelConfig}`` (enough to rebuild the model)."""
+        return {"name": self.name, **self.cfg.to_dict()}
+
+    @property
+    def domain_channels(self) -> dict[str, int]:
+        return dict(self.arch.domains)
+
+    @property
+    def discriminator_names(self) -> tuple[str, ...]:
+        return tuple(self.arch.discriminators)
+
+    def reset_parameters(self) -> None:
+        """Kaiming-normal generator side, N(0, 0.02) discriminators (REFERENCE.md sec. 3)."""
+        for m in self.generator_modules():
+            init_generator_(m)
+        init_discriminator_(self.discriminators)
+
+    def generator_modules(self) -> Iterator[nn.Module]:
+        yield self.domains
+        yield self.mappings
+        if self.merger is not None:
+            yield self.merger
+        if self.densifier is not None:
+            yield self.densifier
+
+    def generator_parameters(self) -> Iterator[nn.Parameter]:
+        """Everything the generator step optimises (encoders, generators, mappings, ...)."""
+        for m in self.generator_modules():
+            yield from m.parameters()
+
+    def discriminator_parameters(self) -> Iterator[nn.Parameter]:
+        return self.discriminators.parameters()
+
+    # ----------------------------------------------------------------- value range
+    def to_network(self, x: Tensor) -> Tensor:
+        """[0, 1] -> network input range."""
+        return _value_range.to_network(x, self.cfg.input_range)
+
+    @staticmethod
+    def from_network(y: Tensor) -> Tensor:
+        """Generator output in (-1, 1) -> [0, 1]."""
+        return _value_range.from_network(y)
+
+    # ----------------------------------------------------------------- parts
+    def _domain(self, d: str) -> Domain:
+        try:
+            return self.domains[d]
+        except KeyError:
+            raise KeyError(f"{self.name} has no domain {d!r}; domains: {list(self.domains)}") from None
+
+    def encode(self, domain: str, x: Tensor) -> tuple[Tensor, Tensor]:
+        """(B, C_d, H, W) network-space -> (content (B, 4 dim, H/4, W/4), style (B, S, 1, 1))."""
+        return self._domain(domain).encode(x)
+
+    def encode_content(self, domain: str, x: Tensor) -> Tensor:
+        return self._domain(domain).content_encoder(x)
+
+    def encode_style(self, domain: str, x: Tensor) -> Tensor:
+        return self._domain(domain).style_encoder(x)
+
+    def decode(self, domain: str, content: Tensor, style: Tensor) -> Tensor:
+        """Content and style code -> (B, C_d, H, W) tanh values."""
+        return self._domain(domain).decode(content, style)
+
+    def map_style(self, source: str, style: Tensor) -> dict[str, Tensor]:
+        """``f_source``: style (B, S, 1, 1) -> {target domain: style (B, S, 1, 1)}."""
+        try:
+            mapping = self.mappings[source]
+        except KeyError:
+            raise KeyError(f"{self.name} has no style mapping from {source!r}; "
+                           f"mappings: {list(self.mappings)}") from None
+        return mapping(style)
+
+    def merge_style(self, style_r: Tensor, style_s: Tensor) -> Tensor:
+        """USI3D's inverse mapping: albedo and shade styles -> image style."""
+        if self.merger is None:
+            raise AttributeError(f"{self.name} has no style merger")
+        return self.merger(style_r, style_s)
+
+    def discriminate(self, domain: str, x: Tensor) -> list[Tensor]:
+        """``D_domain(x)``: list of per-scale maps (B, 1, h_k, w_k)."""
+        try:
+            dis = self.discriminators[domain]
+        except KeyError:
+            raise KeyError(f"{self.name} has no discriminator for {domain!r}; "
+                           f"discriminators: {list(self.discriminators)}") from None
+        return dis(x)
+
+    def densify(self, lidar: Tensor, mask: Tensor, image: Tensor) -> Tensor:
+        """IID-LI: sparse intensity, its mask and the RGB image (all [0, 1]) -> dense intensity
+        (B, 1, H, W) in [0, 1]: observed values where the mask is 1, the U-Net's elsewhere."""
+        if self.densifier is None:
+            raise AttributeError(f"{self.name} has no densification module")
+        pred = self.densifier(lidar, mask, image)
+        return mask * lidar + (1 - mask) * pred
+
+    def prepare_image(self, image: Tensor, lidar: Tensor | None = None,
+                      mask: Tensor | None = None) -> Tensor:
+        """Domain I's network input: ``to_network(image)``; for IID-LI, RGB and the densified
+        LiDAR intensity concatenated (B, 4, H, W)."""
+        x = self.to_network(image)
+        if self.densifier is None:
+            return x
+        if lidar is None:
+            raise ValueError(f"{self.name} needs the LiDAR intensity (B, 1, H, W) with the image")
+        if mask is None:
+            mask = (lidar > 0).to(lidar.dtype)
+        return torch.cat([x, self.to_network(self.densify(lidar, mask, image))], 1)
+
+    # ----------------------------------------------------------------- inference
+    def _decompose(self, image: Tensor, lidar: Tensor | None, mask: Tensor | None):
+        content, style = self.encode("I", self.prepare_image(image, lidar, mask))
+        codes = self.map_style("I", style)
+        albedo = self.from_network(self.decode("R", content, codes["R"]))
+        shade = self.from_network(self.decode("S", content, codes["S"]))
+        return albedo, shade
+
+    def forward(self, image: Tensor, lidar: Tensor | None = None,
+                mask: Tensor | None = None) -> tuple[Tensor, Tensor]:
+        """Differentiable image path (no checks, no padding): [0, 1] in, [0, 1] out."""
+        return self._decompose(image, lidar, mask)
+
+    def inference_modules(self) -> dict[str, nn.Module]:
+        """The modules single-image inference uses: E_I (both), f_I, G_R, G_S."""
+        mods = {
+            "I.content_encoder": self.domains["I"].content_encoder,
+            "I.style_encoder": self.domains["I"].style_encoder,
+            "f_I": self.mappings["I"],
+            "R.generator": self.domains["R"].generator,
+            "S.generator": self.domains["S"].generator,
+        }
+        if self.densifier is not None:
+            mods["densifier"] = self.densifier
+        return mods
+
+    def extra_repr(self) -> str:
+        return f"name={self.name!r}, domains={self.arch.domains}"

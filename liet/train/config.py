@@ -1,0 +1,400 @@
+"""Typed recipe configs: dataclasses, strict YAML and ``key=value`` dotted overrides.
+
+A recipe's config is a tree of dataclasses (:class:`TrainConfig` and the per-method loss
+configs in :mod:`liet.train.objectives`). :func:`load_config` builds it from an optional
+YAML file and command-line overrides and rejects, naming the dotted key:
+
+- unknown keys (with a "did you mean" hint),
+- duplicate keys, in a YAML mapping (a custom loader) or on the command line,
+- values of the wrong type (``iters=abc``, ``data.crop=1.5``, ``loss.ilc=3``).
+
+Override values are parsed as YAML scalars (``true``, ``null``, ``1e-4``, ``[1, 2]``).
+``model`` is a free-form mapping passed to :func:`liet.create_model`, so
+``model.dim=16`` adds or replaces its ``dim`` key; ``create_model`` itself checks it.
+
+Example:
+    >>> from dataclasses import dataclass, field
+    >>> @dataclass
+    ... class Opt:
+    ...     lr: float = 1e-4
+    >>> @dataclass
+    ... class Cfg:
+    ...     iters: int = 10
+    ...     opt: Opt = field(default_factory=Opt)
+    >>> cfg = load_config(Cfg, overrides=["iters=3", "opt.lr=2e-4"])
+    >>> cfg.iters, cfg.opt.lr
+    (3, 0.0002)
+    >>> load_config(Cfg, overrides=["opt.lrr=1"])
+    Traceback (most recent call last):
+    ...
+    liet.train.config.ConfigError: unknown config key 'opt.lrr' (did you mean 'opt.lr'?); valid keys under 'opt': lr
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import os
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, TypeVar, Union
+
+import yaml
+
+__all__ = [
+    "ConfigError",
+    "DataConfig",
+    "OptimConfig",
+    "TrainConfig",
+    "config_to_dict",
+    "dump_config",
+    "load_config",
+    "load_yaml",
+    "parse_overrides",
+]
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """A config file or override that does not fit the recipe's typed config."""
+
+
+# --------------------------------------------------------------------------- common sections
+@dataclass
+class DataConfig:
+    """Where the training data comes from and how it is cut.
+
+    Attributes:
+        root: paired dataset root in the layout of docs/DATA.md; ``None``: the embedded
+            synthetic dataset (generated once by ``liet.data.ensure_synthetic_dataset``).
+        domains: root of the unpaired ``albedo/`` and ``shade/`` samples; ``None``:
+            ``<root>/domains`` (where the synthetic set keeps them).
+        train_split, test_split: split names (``splits/<name>.txt``).
+        crop: side of the random square crops (a multiple of 4, at least 64 for the
+            default 3-scale discriminator).
+        flip: random horizontal flips.
+        batch_size: samples per step and process (the paper: 1).
+        num_workers: DataLoader worker processes per training process.
+    """
+
+    root: str | None = None
+    domains: str | None = None
+    train_split: str = "train"
+    test_split: str = "test"
+    crop: int = 256
+    flip: bool = True
+    batch_size: int = 1
+    num_workers: int = 0
+
+
+@dataclass
+class OptimConfig:
+    """Adam for the generator and the discriminator side (REFERENCE.md sec. 3).
+
+    ``weight_decay`` is Adam's L2 term (``torch.optim.Adam(weight_decay=...)``), not AdamW.
+    The learning rate is multiplied by ``lr_gamma`` every ``lr_step`` iterations (StepLR).
+    """
+
+    lr: float = 1e-4
+    beta1: float = 0.5
+    beta2: float = 0.999
+    weight_decay: float = 1e-4
+    lr_step: int = 100_000
+    lr_gamma: float = 0.5
+
+
+@dataclass
+class TrainConfig:
+    """What every training recipe shares; a recipe subclasses it to add its ``loss``.
+
+    Attributes:
+        iters: total training iterations (one discriminator + one generator step each).
+        seed: seeds model init, data order, augmentation and the objectives' noise.
+        device: ``auto`` (CUDA when available), ``cpu``, ``cuda`` or ``cuda:N``; under
+            torchrun each process takes ``cuda:LOCAL_RANK``.
+        precision: ``fp32`` or ``bf16`` (autocast of the forward passes; weights stay fp32).
+        channels_last: keep weights and activations in channels-last memory format.
+        deterministic: ``torch.use_deterministic_algorithms`` and no cuDNN benchmarking.
+        out_dir: parent of the run directories ``<out_dir>/<recipe>-<timestamp>``.
+        run_dir: write the run exactly here instead (``out_dir`` is then unused).
+        resume: ``None`` (new run), ``auto`` (newest run in ``out_dir`` that has a resume
+            file, else a new run) or the path of a run directory / resume file.
+        log_every, image_every, eval_every, save_every: intervals in iterations (0 = never;
+            the final iteration always logs and saves).
+        tensorboard: also write TensorBoard events (needs the ``tensorboard`` extra).
+        progress: show a tqdm progress bar (rank 0 only).
+        check_sync: after training, each process writes a checksum of its parameters
+            (``param_checksum.rank<r>.txt`` in the run dir) and rank 0 checks they agree.
+        model: keyword overrides for ``liet.create_model`` (free-form; checked there).
+        data, optim: see :class:`DataConfig`, :class:`OptimConfig`.
+    """
+
+    iters: int = 1_000_000
+    seed: int = 0
+    device: str = "auto"
+    precision: Literal["fp32", "bf16"] = "fp32"
+    channels_last: bool = False
+    deterministic: bool = False
+    out_dir: str = "runs"
+    run_dir: str | None = None
+    resume: str | None = None
+    log_every: int = 10
+    image_every: int = 5000
+    eval_every: int = 50_000
+    save_every: int = 5000
+    tensorboard: bool = False
+    progress: bool = True
+    check_sync: bool = False
+    model: dict[str, Any] = field(default_factory=dict)
+    data: DataConfig = field(default_factory=DataConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+
+    def validate(self) -> None:
+        """Checks that need more than one value's type; raises :class:`ConfigError`."""
+        if self.iters < 1:
+            raise ConfigError(f"iters: must be >= 1, got {self.iters}")
+        for key in ("log_every", "image_every", "eval_every", "save_every"):
+            if getattr(self, key) < 0:
+                raise ConfigError(f"{key}: must be >= 0 (0 = never), got {getattr(self, key)}")
+        d = self.data
+        if d.crop < 4 or d.crop % 4:
+            raise ConfigError(f"data.crop: must be a positive multiple of 4, got {d.crop}")
+        if d.batch_size < 1:
+            raise ConfigError(f"data.batch_size: must be >= 1, got {d.batch_size}")
+        if d.num_workers < 0:
+            raise ConfigError(f"data.num_workers: must be >= 0, got {d.num_workers}")
+        dev = self.device
+        if not (dev in ("auto", "cpu", "cuda") or (dev.startswith("cuda:") and dev[5:].isdigit())):
+            raise ConfigError(f"device: must be auto, cpu, cuda or cuda:N, got {dev!r}")
+        o = self.optim
+        if o.lr <= 0 or o.lr_step < 1 or not 0 < o.lr_gamma <= 1:
+            raise ConfigError("optim: need lr > 0, lr_step >= 1 and 0 < lr_gamma <= 1")
+        for key in ("beta1", "beta2"):
+            if not 0 <= getattr(o, key) < 1:
+                raise ConfigError(f"optim.{key}: must be in [0, 1), got {getattr(o, key)}")
+        if not isinstance(self.model, dict):  # pragma: no cover - the loader checks it
+            raise ConfigError("model: must be a mapping")
+
+
+# --------------------------------------------------------------------------- YAML
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """A safe YAML loader that rejects duplicate keys in a mapping (PyYAML keeps the last)."""
+
+
+def _construct_unique_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False):
+    loader.flatten_mapping(node)
+    seen: dict[Any, yaml.Node] = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        if key in seen:
+            first = seen[key].start_mark
+            raise ConfigError(
+                f"duplicate config key {key!r} in {key_node.start_mark.name} line "
+                f"{key_node.start_mark.line + 1} (first at line {first.line + 1})"
+            )
+        seen[key] = key_node
+    return loader.construct_mapping(node, deep=deep)
+
+
+_UniqueKeyLoader.add_constructor(
+    yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_unique_mapping
+)
+
+
+def load_yaml(path: str | os.PathLike) -> dict[str, Any]:
+    """Read a YAML mapping, rejecting duplicate keys; an empty file is ``{}``."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"config file not found: {path}")
+    with path.open(encoding="utf-8") as f:
+        try:
+            data = yaml.load(f, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+        except yaml.YAMLError as e:
+            raise ConfigError(f"{path}: invalid YAML: {e}") from e
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: the top level must be a mapping, got {type(data).__name__}")
+    return data
+
+
+def _parse_value(text: str) -> Any:
+    try:
+        return yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506
+    except yaml.YAMLError:
+        return text
+
+
+def parse_overrides(overrides: list[str]) -> dict[str, Any]:
+    """``["a.b=1", "c=x"]`` -> ``{"a.b": 1, "c": "x"}``; a repeated key is an error."""
+    out: dict[str, Any] = {}
+    for item in overrides:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key or any(not part for part in key.split(".")):
+            raise ConfigError(f"override {item!r} is not of the form key=value (e.g. iters=10)")
+        if key in out:
+            raise ConfigError(f"duplicate config key {key!r} on the command line")
+        out[key] = _parse_value(text)
+    keys = sorted(out)
+    for a, b in zip(keys, keys[1:]):
+        if b.startswith(a + "."):
+            raise ConfigError(f"conflicting overrides {a!r} and {b!r}")
+    return out
+
+
+def _set_dotted(tree: dict[str, Any], key: str, value: Any) -> None:
+    node = tree
+    parts = key.split(".")
+    for i, part in enumerate(parts[:-1]):
+        child = node.get(part)
+        if child is None:
+            child = node[part] = {}
+        elif not isinstance(child, dict):
+            raise ConfigError(f"{'.'.join(parts[: i + 1])}: is not a section, cannot set {key!r}")
+        node = child
+    node[parts[-1]] = value
+
+
+# --------------------------------------------------------------------------- typing
+def _type_name(tp: Any) -> str:
+    origin = typing.get_origin(tp)
+    if origin is Literal:
+        return " | ".join(repr(a) for a in typing.get_args(tp))
+    if origin in (Union, types.UnionType):
+        return " | ".join(_type_name(a) for a in typing.get_args(tp))
+    if tp is type(None):
+        return "null"
+    if origin is not None:
+        return getattr(origin, "__name__", str(tp))
+    return getattr(tp, "__name__", str(tp))
+
+
+def _convert(value: Any, tp: Any, key: str) -> Any:
+    """Check ``value`` against the annotation ``tp``; return it (ints widen to float)."""
+    origin = typing.get_origin(tp)
+    if tp is Any:
+        return value
+    if origin in (Union, types.UnionType):
+        args = typing.get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return _convert(value, arg, key)
+            except ConfigError:
+                pass
+        raise ConfigError(f"{key}: expected {_type_name(tp)}, got {_describe(value)}")
+    if origin is Literal:
+        if value in typing.get_args(tp) and not isinstance(value, bool):
+            return value
+        raise ConfigError(f"{key}: expected one of {_type_name(tp)}, got {_describe(value)}")
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ConfigError(f"{key}: expected a mapping (section), got {_describe(value)}")
+        return _build(tp, value, key)
+    if origin is dict or tp is dict:
+        if not isinstance(value, dict):
+            raise ConfigError(f"{key}: expected a mapping, got {_describe(value)}")
+        return dict(value)
+    if origin in (list, tuple) or tp in (list, tuple):
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{key}: expected a list, got {_describe(value)}")
+        args = typing.get_args(tp)
+        if origin is tuple and args and args[-1] is not Ellipsis:
+            if len(value) != len(args):
+                raise ConfigError(f"{key}: expected {len(args)} values, got {len(value)}")
+            return tuple(_convert(v, a, f"{key}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
+        inner = args[0] if args else Any
+        items = [_convert(v, inner, f"{key}[{i}]") for i, v in enumerate(value)]
+        return tuple(items) if origin is tuple else items
+    if tp is bool:
+        if isinstance(value, bool):
+            return value
+    elif tp is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+    elif tp is float:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+        if isinstance(value, str):  # YAML 1.1 reads "1e-4" (no dot) as a string
+            try:
+                return float(value)
+            except ValueError:
+                pass
+    elif tp is str:
+        if isinstance(value, str):
+            return value
+    else:  # pragma: no cover - an annotation this module does not know
+        raise ConfigError(f"{key}: unsupported config type {tp!r}")
+    raise ConfigError(f"{key}: expected {_type_name(tp)}, got {_describe(value)}")
+
+
+def _describe(value: Any) -> str:
+    return f"{type(value).__name__} {value!r}" if value is not None else "null"
+
+
+def _build(cls: type[T], data: dict[str, Any], prefix: str = "") -> T:
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    kwargs: dict[str, Any] = {}
+    for name, value in data.items():
+        key = f"{prefix}.{name}" if prefix else str(name)
+        if name not in fields:
+            close = difflib.get_close_matches(str(name), list(fields), n=1)
+            hint = f" (did you mean {(prefix + '.' if prefix else '') + close[0]!r}?)" if close else ""
+            raise ConfigError(
+                f"unknown config key {key!r}{hint}; valid keys under "
+                f"{repr(prefix) if prefix else 'the top level'}: {', '.join(fields)}"
+            )
+        tp = hints[name]
+        if dataclasses.is_dataclass(tp) and isinstance(value, dict):
+            kwargs[name] = _build(tp, value, key)
+        else:
+            kwargs[name] = _convert(value, tp, key)
+    return cls(**kwargs)
+
+
+def load_config(
+    cls: type[T], path: str | os.PathLike | None = None, overrides: list[str] | None = None
+) -> T:
+    """Build a ``cls`` config from the YAML file ``path`` and ``key=value`` ``overrides``.
+
+    Keys absent from both keep the dataclass defaults. Raises :class:`ConfigError`
+    naming the key for unknown or duplicate keys and wrong types; runs the config's
+    ``validate()`` when it has one.
+    """
+    tree = load_yaml(path) if path is not None else {}
+    for key, value in parse_overrides(list(overrides or [])).items():
+        _set_dotted(tree, key, value)
+    cfg = _build(cls, tree)
+    validate = getattr(cfg, "validate", None)
+    if callable(validate):
+        validate()
+    return cfg
+
+
+def config_to_dict(cfg: Any) -> dict[str, Any]:
+    """The config as plain nested dicts (YAML/JSON-able)."""
+    def clean(v: Any) -> Any:
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple)):
+            return [clean(x) for x in v]
+        return v
+
+    return clean(dataclasses.asdict(cfg))
+
+
+def dump_config(cfg: Any, path: str | os.PathLike, header: str = "") -> None:
+    """Write ``cfg`` as YAML to ``path`` (atomically); ``header`` lines become comments."""
+    from .checkpoint import atomic_write_text
+
+    text = "".join(f"# {line}\n" for line in header.splitlines())
+    text += yaml.safe_dump(config_to_dict(cfg), sort_keys=False)
+    atomic_write_text(path, text)
