@@ -101,7 +101,8 @@ def load_model(path: str | os.PathLike, map_location: str | torch.device = "cpu"
 
     Args:
         path: a ``.safetensors`` file written by :func:`save_model`.
-        map_location: device to put the model on.
+        map_location: device to put the model on. The model takes the file's floating
+            dtype when all its tensors share one (a float64 checkpoint loads as float64).
         strict: require the file's keys to match the model's exactly.
 
     Raises:
@@ -127,10 +128,14 @@ def load_model(path: str | os.PathLike, map_location: str | torch.device = "cpu"
     except json.JSONDecodeError as e:
         raise WeightsError(f"{path}: corrupt liet metadata ({e})") from e
     model = MODELS.build(name, **config)
-    expected = model.state_dict()
     state: dict[str, torch.Tensor] = {}
     with safe_open(str(path), framework="pt", device="cpu") as f:
         stored = set(f.keys())
+        float_dtypes = {f.get_slice(k).get_dtype() for k in stored}
+        stored_dtype = {"F64": torch.float64, "F16": torch.float16, "BF16": torch.bfloat16}
+        if len(float_dtypes) == 1 and next(iter(float_dtypes)) in stored_dtype:
+            model = model.to(stored_dtype[next(iter(float_dtypes))])  # keep the saved precision
+        expected = model.state_dict()
         unexpected = stored - set(expected)
         missing = [k for k in expected if k not in stored and aliases.get(k) not in stored]
         if strict and (missing or unexpected):
