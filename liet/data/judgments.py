@@ -166,9 +166,7 @@ class ImageJudgments:
         else:
             pa, pb = self.points_a.astype(np.int64), self.points_b.astype(np.int64)
             for p in (pa, pb):
-                if len(p) and (
-                    p.min() < 0 or p[:, 0].max() >= height or p[:, 1].max() >= width
-                ):
+                if len(p) and (p.min() < 0 or p[:, 0].max() >= height or p[:, 1].max() >= width):
                     raise ValueError(
                         f"judgments of {self.name!r} have pixel coordinates up to "
                         f"(row {int(p[:, 0].max())}, col {int(p[:, 1].max())}) outside the "
@@ -197,8 +195,9 @@ class Judgments(Mapping[str, ImageJudgments]):
         source: where the set was read from (for messages).
     """
 
-    def __init__(self, images: Sequence[ImageJudgments] | Mapping[str, ImageJudgments],
-                 source: str = "") -> None:
+    def __init__(
+        self, images: Sequence[ImageJudgments] | Mapping[str, ImageJudgments], source: str = ""
+    ) -> None:
         items = images.values() if isinstance(images, Mapping) else images
         self._images: dict[str, ImageJudgments] = {}
         for j in items:
@@ -212,7 +211,9 @@ class Judgments(Mapping[str, ImageJudgments]):
         try:
             return self._images[name]
         except KeyError:
-            raise KeyError(f"no judgments for image {name!r} in {self.source or 'the set'}") from None
+            raise KeyError(
+                f"no judgments for image {name!r} in {self.source or 'the set'}"
+            ) from None
 
     def __iter__(self) -> Iterator[str]:
         return iter(self._images)
@@ -235,9 +236,8 @@ class Judgments(Mapping[str, ImageJudgments]):
         return self[name].pixels(height, width)
 
     def __repr__(self) -> str:
-        return (
-            f"Judgments({len(self)} images, {self.num_judgments} judgments"
-            + (f", from {self.source!r})" if self.source else ")")
+        return f"Judgments({len(self)} images, {self.num_judgments} judgments" + (
+            f", from {self.source!r})" if self.source else ")"
         )
 
 
@@ -272,7 +272,9 @@ def load_csv(
         reader = csv.reader(f)
         header = next(reader, None)
         if header is None:
-            raise JudgmentFormatError(f"{path}: empty file (expected a header {','.join(_CSV_COLUMNS)})")
+            raise JudgmentFormatError(
+                f"{path}: empty file (expected a header {','.join(_CSV_COLUMNS)})"
+            )
         header = [h.strip() for h in header]
         missing = [c for c in _CSV_COLUMNS if c not in header]
         if missing:
@@ -433,8 +435,11 @@ def load_judgments(
     raise JudgmentFormatError(f"{path}: unknown judgment format (expected .csv, .json or a folder)")
 
 
-def write_csv(judgments: Judgments, path: str | os.PathLike,
-              size: Mapping[str, tuple[int, int]] | tuple[int, int] | None = None) -> None:
+def write_csv(
+    judgments: Judgments,
+    path: str | os.PathLike,
+    size: Mapping[str, tuple[int, int]] | tuple[int, int] | None = None,
+) -> None:
     """Write a judgment set as an NTT-IID CSV (x = ROW, y = COLUMN).
 
     Args:
@@ -456,5 +461,14 @@ def write_csv(judgments: Judgments, path: str | os.PathLike,
                 h, w = 1 << 30, 1 << 30
             ra, ca, rb, cb = j.pixels(h, w)
             for k in range(len(j)):
-                out.writerow([name, ra[k], ca[k], rb[k], cb[k],
-                              _LABEL_NAMES[int(j.labels[k])], repr(float(j.weights[k]))])
+                out.writerow(
+                    [
+                        name,
+                        ra[k],
+                        ca[k],
+                        rb[k],
+                        cb[k],
+                        _LABEL_NAMES[int(j.labels[k])],
+                        repr(float(j.weights[k])),
+                    ]
+                )

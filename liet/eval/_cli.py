@@ -26,24 +26,44 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "metrics where ground truth exists. Prints one table, rows = models.",
     )
     which = p.add_mutually_exclusive_group(required=True)
-    which.add_argument("--model", nargs="+", metavar="NAME",
-                       help="registered model names (liet.create_model), e.g. retinex baseline_s")
-    which.add_argument("--checkpoint", nargs="+", metavar="FILE",
-                       help="saved models (liet.load_model)")
+    which.add_argument(
+        "--model",
+        nargs="+",
+        metavar="NAME",
+        help="registered model names (liet.create_model), e.g. retinex baseline_s",
+    )
+    which.add_argument(
+        "--checkpoint", nargs="+", metavar="FILE", help="saved models (liet.load_model)"
+    )
     p.add_argument("--data", required=True, metavar="DIR", help="paired dataset folder")
-    p.add_argument("--judgments", metavar="FILE",
-                   help="judgment file (CSV / IIW JSON / folder) instead of <data>/judgments/")
-    p.add_argument("--split", default="test",
-                   help="split to evaluate (<data>/splits/<split>.txt; default test)")
+    p.add_argument(
+        "--judgments",
+        metavar="FILE",
+        help="judgment file (CSV / IIW JSON / folder) instead of <data>/judgments/",
+    )
+    p.add_argument(
+        "--split",
+        default="test",
+        help="split to evaluate (<data>/splits/<split>.txt; default test)",
+    )
     p.add_argument("--json", metavar="OUT", help="write all figures as JSON")
     p.add_argument("--csv", metavar="OUT", help="write the numeric figures as CSV")
     p.add_argument("--device", default="cpu", help="torch device (default cpu)")
     p.add_argument("--batch-size", type=int, default=1, help="images per forward pass")
-    p.add_argument("--encoding", default="linear", choices=("linear", "srgb", "gamma"),
-                   help="how to read model outputs (default linear: as given)")
+    p.add_argument(
+        "--encoding",
+        default="linear",
+        choices=("linear", "srgb", "gamma"),
+        help="how to read model outputs (default linear: as given)",
+    )
     p.add_argument("--delta", type=float, default=0.10, help="WHDR ratio margin (default 0.10)")
-    p.add_argument("--reference-size", type=int, nargs=2, metavar=("ROWS", "COLS"),
-                   help="size the CSV coordinates refer to (default: the images' own size)")
+    p.add_argument(
+        "--reference-size",
+        type=int,
+        nargs=2,
+        metavar=("ROWS", "COLS"),
+        help="size the CSV coordinates refer to (default: the images' own size)",
+    )
     p.set_defaults(func=_run)
 
 
@@ -55,9 +75,11 @@ def _run(args: argparse.Namespace) -> int:
     if not Path(args.data).is_dir():
         print(f"liet eval: --data {args.data} is not a folder", file=sys.stderr)
         return 2
-    specs = [("model", n) for n in args.model] if args.model else [
-        ("checkpoint", f) for f in args.checkpoint
-    ]
+    specs = (
+        [("model", n) for n in args.model]
+        if args.model
+        else [("checkpoint", f) for f in args.checkpoint]
+    )
     results = {}
     for kind, spec in specs:
         try:

@@ -48,7 +48,16 @@ import cv2
 import numpy as np
 import torch
 
+from liet.data.io import (
+    IMAGE_EXTENSIONS,
+    LIDAR_EXTENSIONS,
+    list_files,
+    read_image,
+    read_lidar,
+    read_mask,
+)
 from liet.data.judgments import LABEL_E, NTT_IID_SIZE, Judgments, load_judgments
+from liet.data.paired import read_split
 from liet.eval import dense
 from liet.eval.whdr import (
     _to_float,
@@ -82,7 +91,9 @@ def _as_sets(
                 v = load_judgments(v, reference_size)
             sets[str(k)] = v
         return sets, True
-    raise TypeError(f"judgments must be a Judgments, a mapping of them or a path, got {type(judgments)}")
+    raise TypeError(
+        f"judgments must be a Judgments, a mapping of them or a path, got {type(judgments)}"
+    )
 
 
 @dataclass
@@ -164,8 +175,11 @@ class Evaluator:
         self.delta = delta
         self.encoding = encoding
         self.gt_encoding = gt_encoding or encoding
-        self.leakage = {"levels": leakage_levels, "min_pixels": leakage_min_pixels,
-                        "margin": leakage_margin}
+        self.leakage = {
+            "levels": leakage_levels,
+            "min_pixels": leakage_min_pixels,
+            "margin": leakage_margin,
+        }
         self.lmse_window = lmse_window
         self.ssim_window = ssim_window
         self._dense: dict[str, list[float]] = {}
@@ -243,7 +257,8 @@ class Evaluator:
             if kind == "albedo" and shadow is not None:
                 if shadow.shape != t.shape[:2]:
                     raise ValueError(
-                        f"shadow mask {shadow.shape} and ground-truth albedo {t.shape[:2]} differ in size"
+                        f"shadow mask {shadow.shape} and ground-truth albedo {t.shape[:2]} "
+                        "differ in size"
                     )
                 num, den = dense.shadow_leakage_terms(
                     np.maximum(dense.gray(p), 1e-10), t, shadow, valid, **self.leakage
@@ -264,7 +279,8 @@ class Evaluator:
             if strict and missing:
                 shown = ", ".join(missing[:10]) + (" ..." if len(missing) > 10 else "")
                 raise KeyError(
-                    f"{len(missing)} image(s) with judgments in {acc.judgments.source or 'the set'} "
+                    f"{len(missing)} image(s) with judgments in "
+                    f"{acc.judgments.source or 'the set'} "
                     f"have no prediction: {shown}"
                 )
             out.update({prefix + k: v for k, v in self._set_scores(acc).items()})
@@ -275,16 +291,27 @@ class Evaluator:
             vals = [x for x in v if not math.isnan(x)]
             out[k] = float(np.mean(vals)) if vals else float("nan")
         if self._n_dense:
-            out["shadow_leakage"] = self._leak[0] / self._leak[1] if self._leak[1] > 0 else float("nan")
+            out["shadow_leakage"] = (
+                self._leak[0] / self._leak[1] if self._leak[1] > 0 else float("nan")
+            )
             out["n_dense_images"] = self._n_dense
         return out
 
     def _set_scores(self, acc: _SetAccumulator) -> dict[str, Any]:
         nan = float("nan")
         if not acc.true:
-            return {"whdr": nan, "whdr_per_image": nan, "whdr_e": nan, "whdr_non_e": nan,
-                    "precision": nan, "recall": nan, "f_score": nan, "f_score_hm": nan,
-                    "n_images": 0, "n_judgments": 0}
+            return {
+                "whdr": nan,
+                "whdr_per_image": nan,
+                "whdr_e": nan,
+                "whdr_non_e": nan,
+                "precision": nan,
+                "recall": nan,
+                "f_score": nan,
+                "f_score_hm": nan,
+                "n_images": 0,
+                "n_judgments": 0,
+            }
         true, pred, w = (np.concatenate(x) for x in (acc.true, acc.pred, acc.weight))
         wrong = (true != pred).astype(np.float64)
 
@@ -360,16 +387,28 @@ def evaluate(
         >>> r["whdr"], r["missing"], r["missing_images"]
         (1.0, 1, ['b'])
     """
-    ev = Evaluator(judgments, delta=delta, encoding=encoding, gt_encoding=gt_encoding,
-                   reference_size=reference_size, **options)
+    ev = Evaluator(
+        judgments,
+        delta=delta,
+        encoding=encoding,
+        gt_encoding=gt_encoding,
+        reference_size=reference_size,
+        **options,
+    )
     gt_albedo, gt_shade = gt_albedo or {}, gt_shade or {}
     shades, shadow_masks, valid_masks = shades or {}, shadow_masks or {}, valid_masks or {}
     for name, albedo in albedos.items():
         if not (ev.wants(name) or name in gt_albedo or name in gt_shade):
             continue
-        ev.add(name, albedo, shades.get(name), gt_albedo=gt_albedo.get(name),
-               gt_shade=gt_shade.get(name), shadow_mask=shadow_masks.get(name),
-               valid_mask=valid_masks.get(name))
+        ev.add(
+            name,
+            albedo,
+            shades.get(name),
+            gt_albedo=gt_albedo.get(name),
+            gt_shade=gt_shade.get(name),
+            shadow_mask=shadow_masks.get(name),
+            valid_mask=valid_masks.get(name),
+        )
     return ev.result(strict=strict)
 
 
@@ -378,47 +417,26 @@ def evaluate(
 _JUDGMENT_FILES = (("all", "all.csv"), ("sampled", "extracted.csv"))
 
 
-def _read(path: Path, flags: int = cv2.IMREAD_UNCHANGED) -> np.ndarray:
-    a = cv2.imread(str(path), flags)
-    if a is None:
-        raise OSError(f"cannot read image {path}")
-    return a
-
-
-def _read_rgb(path: Path) -> np.ndarray:
-    """(H, W, 3) float32 in [0, 1] from an 8- or 16-bit file."""
-    a = _read(path)
-    if a.ndim == 2:
-        a = np.repeat(a[..., None], 3, axis=-1)
-    a = cv2.cvtColor(a[..., :3], cv2.COLOR_BGR2RGB)
-    return _to_float(a, np.float32)
-
-
-def _read_gray(path: Path) -> np.ndarray:
-    """(H, W) float32 in [0, 1] from an 8/16-bit image or a float ``.npy`` map."""
-    if path.suffix == ".npy":
-        a = np.load(path).astype(np.float32)
-        return a.reshape(a.shape[-2:])
-    a = _read(path)
-    if a.ndim == 3:
-        a = a[..., 0]
-    return _to_float(a, np.float32)
-
-
 def list_split(root: str | os.PathLike, split: str | None = "test") -> list[str]:
     """The image names of ``split`` in a paired dataset folder.
 
-    ``<root>/splits/<split>.txt`` when it exists; with no ``splits/`` folder at all,
-    every ``<root>/image/*.png`` (so an evaluation-only folder works with any split);
-    ``split=None`` also means every image.
+    ``<root>/splits/<split>.txt`` when it exists (read with
+    :func:`liet.data.paired.read_split`); with no ``splits/`` folder at all, every image
+    in ``<root>/image`` (so an evaluation-only folder such as NTT-IID's works with the
+    default split); ``split=None`` also means every image.
+
+    Raises:
+        FileNotFoundError: ``splits/`` exists but has no ``<split>.txt``, or no images.
     """
     root = Path(root)
     split_file = root / "splits" / f"{split}.txt"
     if split is not None and split_file.exists():
-        return [n.strip() for n in split_file.read_text().splitlines() if n.strip()]
+        return read_split(split_file)
     if split is not None and (root / "splits").is_dir():
         raise FileNotFoundError(f"{split_file} does not exist")
-    names = sorted(p.stem for p in (root / "image").glob("*.png"))
+    names = (
+        sorted(list_files(root / "image", IMAGE_EXTENSIONS)) if (root / "image").is_dir() else []
+    )
     if not names:
         raise FileNotFoundError(f"no images in {root / 'image'}")
     return names
@@ -427,7 +445,10 @@ def list_split(root: str | os.PathLike, split: str | None = "test") -> list[str]
 def find_judgments(
     root: str | os.PathLike, reference_size: tuple[int, int] | None = None
 ) -> dict[str, Judgments]:
-    """``{"all": ..., "sampled": ...}`` from ``<root>/judgments/{all,extracted}.csv`` (those present)."""
+    """``{"all": ..., "sampled": ...}`` from ``<root>/judgments/{all,extracted}.csv``.
+
+    Only the files present are loaded (an empty dict when there are none).
+    """
     folder = Path(root) / "judgments"
     return {
         key: load_judgments(folder / fname, reference_size)
@@ -441,28 +462,41 @@ def _restrict(j: Judgments, names: Iterable[str]) -> Judgments:
     return Judgments([j[n] for n in j if n in keep], source=j.source)
 
 
+def _find(folder: Path, name: str, extensions: tuple[str, ...]) -> Path | None:
+    for ext in extensions:
+        p = folder / f"{name}{ext}"
+        if p.is_file():
+            return p
+    return None
+
+
 def _batches(root: Path, names: list[str], batch_size: int, lidar: bool) -> Iterator[tuple]:
-    """Runs of same-size images: ``(names, image (B,3,H,W), lidar, mask)``."""
+    """Runs of up to ``batch_size`` same-size images: ``(names, image, lidar, mask)``,
+    tensors (B, 3, H, W) and (B, 1, H, W) (``None`` unless ``lidar``)."""
     batch: list[tuple[str, np.ndarray, Any, Any]] = []
 
-    def emit():
+    def emit() -> tuple:
         img = torch.from_numpy(np.stack([b[1] for b in batch])).permute(0, 3, 1, 2)
         lid = msk = None
         if lidar:
             lid = torch.from_numpy(np.stack([b[2] for b in batch]))[:, None]
             msk = torch.from_numpy(np.stack([b[3] for b in batch]))[:, None]
-        return [b[0] for b in batch], img, lid, msk
+        return [b[0] for b in batch], img.contiguous(), lid, msk
 
     for name in names:
-        image = _read_rgb(root / "image" / f"{name}.png")
+        path = _find(root / "image", name, IMAGE_EXTENSIONS)
+        if path is None:
+            raise FileNotFoundError(f"no image {root / 'image' / name}.png")
+        image = read_image(path)
         lid = msk = None
         if lidar:
-            lpath = root / "lidar" / f"{name}.png"
-            if not lpath.exists() and (root / "lidar" / f"{name}.npy").exists():
-                lpath = root / "lidar" / f"{name}.npy"
-            lid = _read_gray(lpath)
+            lpath = _find(root / "lidar", name, LIDAR_EXTENSIONS)
+            if lpath is None:
+                raise FileNotFoundError(f"the model needs LiDAR: no {root / 'lidar' / name}.png")
+            lid = read_lidar(lpath)
             mpath = root / "mask" / f"{name}.png"
-            msk = (_read_gray(mpath) > 127 / 255) if mpath.exists() else (lid > 0)
+            msk = read_mask(mpath) if mpath.is_file() else lid > 0
+            lid = np.where(msk, lid, np.float32(0.0))
             msk = msk.astype(np.float32)
         if batch and (len(batch) >= batch_size or batch[0][1].shape != image.shape):
             yield emit()
@@ -491,8 +525,9 @@ def evaluate_model(
 
     Reads ``<root>/image/<name>.png`` (8-bit, /255) for the names of ``split`` (see
     :func:`list_split`) and, when ``model.needs_lidar``, ``<root>/lidar/<name>.png``
-    (16-bit, /65535; ``.npy`` accepted) with ``<root>/mask/<name>.png`` > 127 (default
-    lidar > 0); calls ``model.decompose(image, lidar, mask)``; scores the albedos with
+    (16-bit, /65535; ``.npy`` accepted) with the mask ``<root>/mask/<name>.png`` != 0
+    (default lidar > 0), all with the readers of :mod:`liet.data.io`; calls
+    ``model.decompose(image, lidar, mask)``; scores the albedos with
     the judgments (default: ``<root>/judgments/all.csv`` and ``extracted.csv`` as the
     ``"all"`` and ``"sampled"`` sets, restricted to the split) and, where
     ``<root>/albedo``, ``<root>/shade`` and ``<root>/shadow`` exist, the dense metrics.
@@ -526,7 +561,9 @@ def evaluate_model(
     root = Path(root)
     names = list_split(root, split)
     if judgments is None:
-        sets: JudgmentsArg = {k: _restrict(v, names) for k, v in find_judgments(root, reference_size).items()}
+        sets: JudgmentsArg = {
+            k: _restrict(v, names) for k, v in find_judgments(root, reference_size).items()
+        }
     else:
         parsed, prefixed = _as_sets(judgments, reference_size)
         parsed = {k: _restrict(v, names) for k, v in parsed.items()}
@@ -549,12 +586,18 @@ def evaluate_model(
         for i, name in enumerate(batch_names):
             gt = {}
             for k in ("albedo", "shade"):
-                p = dirs[k] / f"{name}.png"
-                gt[k] = _read_rgb(p) if has[k] and p.exists() else None
+                p = _find(dirs[k], name, IMAGE_EXTENSIONS) if has[k] else None
+                gt[k] = read_image(p) if p is not None else None
             p = dirs["shadow"] / f"{name}.png"
-            shadow = (_read_gray(p) > 127 / 255) if has["shadow"] and p.exists() else None
-            ev.add(name, albedo[i], shade[i], gt_albedo=gt["albedo"], gt_shade=gt["shade"],
-                   shadow_mask=shadow)
+            shadow = read_mask(p) if has["shadow"] and p.is_file() else None
+            ev.add(
+                name,
+                albedo[i],
+                shade[i],
+                gt_albedo=gt["albedo"],
+                gt_shade=gt["shade"],
+                shadow_mask=shadow,
+            )
             count += 1
     out = ev.result(strict=strict)
     out["n_scored_images"] = count

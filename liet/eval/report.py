@@ -23,8 +23,13 @@ __all__ = ["format_table", "default_columns", "write_json", "write_csv"]
 # Per judgment set, in the order of LIET's Table 1, then the extras.
 _SET_METRICS = ("f_score", "whdr", "precision", "recall", "whdr_per_image", "whdr_shadow_edge")
 _DENSE_METRICS = (
-    "si_mse_albedo", "si_lmse_albedo", "dssim_albedo", "shadow_leakage",
-    "si_mse_shade", "si_lmse_shade", "dssim_shade",
+    "si_mse_albedo",
+    "si_lmse_albedo",
+    "dssim_albedo",
+    "shadow_leakage",
+    "si_mse_shade",
+    "si_lmse_shade",
+    "dssim_shade",
 )
 _SET_ORDER = ("", "sampled/", "all/")
 
@@ -74,10 +79,14 @@ def format_table(
     cols = list(columns) if columns is not None else default_columns(results)
     header = ["model", *cols]
     rows = [[str(name), *(_fmt(r.get(c), digits) for c in cols)] for name, r in results.items()]
-    widths = [max(len(header[i]), *(len(row[i]) for row in rows)) if rows else len(header[i])
-              for i in range(len(header))]
-    lines = ["  ".join(h.ljust(w) for h, w in zip(header, widths)).rstrip(),
-             "  ".join("-" * w for w in widths)]
+    widths = [
+        max(len(header[i]), *(len(row[i]) for row in rows)) if rows else len(header[i])
+        for i in range(len(header))
+    ]
+    lines = [
+        "  ".join(h.ljust(w) for h, w in zip(header, widths)).rstrip(),
+        "  ".join("-" * w for w in widths),
+    ]
     lines += ["  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in rows]
     return "\n".join(lines)
 

@@ -98,7 +98,9 @@ def as_hwc(x: Any, name: str = "albedo") -> np.ndarray:
         raise ValueError(
             f"{name} must have shape (3, H, W), (H, W, 3) or (H, W), got {tuple(np.shape(x))}"
         )
-    if a.dtype == np.bool_ or not (np.issubdtype(a.dtype, np.floating) or a.dtype in (np.uint8, np.uint16)):
+    if a.dtype == np.bool_ or not (
+        np.issubdtype(a.dtype, np.floating) or a.dtype in (np.uint8, np.uint16)
+    ):
         raise TypeError(f"{name} must be float in [0, 1] or uint8 / uint16, got dtype {a.dtype}")
     return a
 
@@ -180,7 +182,9 @@ def whdr(
 def confusion_matrix(
     true: np.ndarray, pred: np.ndarray, weights: np.ndarray | None = None
 ) -> np.ndarray:
-    """The 3 x 3 confusion matrix ``C[true, predicted]`` indexed by label code (0 = E, 1 = A, 2 = B).
+    """The 3 x 3 confusion matrix ``C[true, predicted]``, indexed by label code.
+
+    Codes: 0 = E, 1 = A, 2 = B.
 
     Args:
         true, pred: (N,) label codes.

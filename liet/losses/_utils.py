@@ -7,7 +7,7 @@ Nothing here is public API; import the losses from :mod:`liet.losses` or
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Literal, Union
+from typing import Literal
 
 import torch
 from torch import Tensor
@@ -17,7 +17,7 @@ Reduction = Literal["mean", "sum", "none"]
 
 REDUCTIONS: tuple[str, ...] = ("mean", "sum", "none")
 
-Dim = Union[int, str]
+Dim = int | str
 """One entry of a shape pattern: an exact size (``3``) or a named free size (``"B"``)."""
 
 

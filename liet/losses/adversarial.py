@@ -167,4 +167,3 @@ class AdversarialLoss(nn.Module):
 
     def extra_repr(self) -> str:
         return f"mode={self.mode!r}"
-

@@ -209,4 +209,3 @@ class ContentReconstructionLoss(_ReconstructionLoss):
 
     def forward(self, prediction: Tensor | Pairs, target: Tensor | None = None) -> Tensor:
         return content_reconstruction_loss(prediction, target, self.reduction)
-

@@ -15,8 +15,8 @@ from torch import Tensor, nn
 __all__ = ["DecompositionModel", "check_image"]
 
 
-def check_image(x: Tensor, name: str, channels: int, dtype: torch.dtype | None = None) -> None:
-    """Raise ``ValueError``/``TypeError`` unless ``x`` is a (B, channels, H, W) float tensor."""
+def check_image(x: Tensor, name: str, channels: int) -> None:
+    """Raise ``TypeError``/``ValueError`` unless ``x`` is a (B, channels, H, W) float tensor."""
     if not isinstance(x, Tensor):
         raise TypeError(f"{name} must be a torch.Tensor, got {type(x).__name__}")
     if x.ndim != 4 or x.shape[1] != channels:
@@ -25,8 +25,6 @@ def check_image(x: Tensor, name: str, channels: int, dtype: torch.dtype | None =
         )
     if not x.is_floating_point():
         raise TypeError(f"{name} must be a floating-point tensor in [0, 1], got dtype {x.dtype}")
-    if dtype is not None and x.dtype != dtype and x.dtype not in (torch.float16, torch.bfloat16, torch.float32, torch.float64):
-        raise TypeError(f"{name} has unsupported dtype {x.dtype}")
 
 
 class DecompositionModel(nn.Module):
