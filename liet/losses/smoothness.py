@@ -21,7 +21,8 @@ image without gradient.
 
 **Borders**: only in-bounds neighbour pairs are compared; no padding. For a neighbour offset
 ``n`` the mean runs over the pixels whose neighbour ``n`` lies inside the map, so border
-pixels are neither dropped nor paired with padded values.
+pixels are neither dropped nor paired with padded values. An offset without any in-bounds
+pair (in a map 1 pixel high or wide) contributes 0.
 """
 
 from __future__ import annotations
@@ -42,11 +43,14 @@ from liet.losses._utils import (
     reduce,
 )
 
-__all__ = ["SmoothnessLoss", "smoothness_loss"]
+__all__ = ["SmoothnessLoss", "smoothness_loss", "smoothness_weights"]
 
 DEFAULT_SCALE_WEIGHTS: tuple[float, ...] = (1.0, 1.0 / 2.0, 1.0 / 3.0, 1.0 / 4.0)
 
 _OFFSETS = tuple((dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if (dy, dx) != (0, 0))
+# Offsets n and -n pair up the same pixels (and w, |A - A_n| are symmetric), with the same
+# tensor layout: the loss computes the 4 "forward" offsets and counts each twice.
+_HALF_OFFSETS = ((0, 1), (1, -1), (1, 0), (1, 1))
 
 
 def _pair_slices(size: int, offset: int) -> tuple[slice, slice]:
@@ -90,13 +94,23 @@ def smoothness_weights(
         (8, (1, 1, 1, 2), True)
     """
     check_shape(image, "image", ("B", 3, "H", "W"))
+    return _weights(image, _OFFSETS, sigma_chroma, sigma_intensity, eps)
+
+
+def _weights(
+    image: Tensor,
+    offsets: tuple[tuple[int, int], ...],
+    sigma_chroma: float,
+    sigma_intensity: float,
+    eps: float,
+) -> list[Tensor]:
     with torch.no_grad():
         linear = kornia.color.rgb_to_linear_rgb(image.detach())
         total = linear.sum(dim=1, keepdim=True)
         chroma = linear[:, :2] / (total + eps)
         intensity = total / 3.0
         weights = []
-        for dy, dx in _OFFSETS:
+        for dy, dx in offsets:
             c, n = _shifted_pairs(chroma, dy, dx)
             i, i_n = _shifted_pairs(intensity, dy, dx)
             d_chroma = (c - n).square().sum(dim=1, keepdim=True) / sigma_chroma**2
@@ -105,13 +119,16 @@ def smoothness_weights(
     return weights
 
 
-def _single_scale(albedo: Tensor, weights: list[Tensor]) -> Tensor:
+def _single_scale(albedo: Tensor, image: Tensor, sc: float, si: float, eps: float) -> Tensor:
     """Per-sample loss ``(B,)`` of one scale."""
     total = albedo.new_zeros(albedo.shape[0])
-    for (dy, dx), w in zip(_OFFSETS, weights):
+    weights = _weights(image, _HALF_OFFSETS, sc, si, eps)
+    for (dy, dx), w in zip(_HALF_OFFSETS, weights):
+        if w.numel() == 0:  # no in-bounds pair for this offset (a 1-pixel high or wide map)
+            continue
         a, a_n = _shifted_pairs(albedo, dy, dx)
         total = total + (w * (a - a_n).abs()).mean(dim=(1, 2, 3))
-    return total / (len(_OFFSETS) * albedo.shape[1])
+    return 2.0 * total / (len(_OFFSETS) * albedo.shape[1])
 
 
 def smoothness_loss(
@@ -129,7 +146,7 @@ def smoothness_loss(
         albedo: albedo ``(B, C, H, W)`` (``C`` = 3 normally) in ``[0, 1]``.
         image: sRGB input image ``(B, 3, H, W)`` in ``[0, 1]``; guides the affinities only.
         scale_weights: one weight per scale, finest first; scale ``k`` subsamples both maps
-            with stride ``2**k``. The coarsest scale must keep at least 2 x 2 pixels.
+            with stride ``2**k``. The coarsest scale must keep more than one pixel.
         sigma_chroma: scale of the chromaticity difference (0.025).
         sigma_intensity: scale of the intensity difference (0.1).
         eps: added to ``R + G + B`` before dividing.
@@ -161,10 +178,10 @@ def smoothness_loss(
         raise ValueError("scale_weights must name at least one scale")
     stride = 2 ** (len(weights_k) - 1)
     height, width = image.shape[-2:]
-    if math.ceil(height / stride) < 2 or math.ceil(width / stride) < 2:
+    if math.ceil(height / stride) < 2 and math.ceil(width / stride) < 2:
         raise ValueError(
-            f"smoothness_loss with {len(weights_k)} scales needs H and W > {stride} so the "
-            f"coarsest scale keeps 2 x 2 pixels, got image {format_shape(image.shape)}"
+            f"smoothness_loss with {len(weights_k)} scales needs H or W > {stride} so the "
+            f"coarsest scale keeps a neighbour pair, got image {format_shape(image.shape)}"
         )
 
     per_sample = albedo.new_zeros(albedo.shape[0])
@@ -172,8 +189,13 @@ def smoothness_loss(
         step = 2**k
         if lam == 0.0:
             continue
-        w = smoothness_weights(image[..., ::step, ::step], sigma_chroma, sigma_intensity, eps)
-        per_sample = per_sample + lam * _single_scale(albedo[..., ::step, ::step], w)
+        per_sample = per_sample + lam * _single_scale(
+            albedo[..., ::step, ::step],
+            image[..., ::step, ::step],
+            sigma_chroma,
+            sigma_intensity,
+            eps,
+        )
     return reduce(per_sample, reduction)
 
 

@@ -1,0 +1,99 @@
+import pytest
+import torch
+from torch.autograd import gradcheck
+
+from liet.losses import IntensityConsistencyLoss
+from liet.losses.functional import intensity_consistency_loss
+
+
+def test_values_by_hand():
+    albedo = torch.tensor([1.0, 0.0, 0.0]).reshape(1, 3, 1, 1).expand(1, 3, 1, 3)  # gray 0.299
+    lidar = torch.tensor([[[[0.5, 0.2, 0.9]]]])
+    mask = torch.tensor([[[[1.0, 1.0, 0.0]]]])
+    expected = (abs(0.299 - 0.5) + abs(0.299 - 0.2)) / 2
+    value = intensity_consistency_loss(albedo, lidar, mask)
+    assert value.item() == pytest.approx(expected, abs=1e-6)
+    total = intensity_consistency_loss(albedo, lidar, mask, reduction="sum")
+    assert total.item() == pytest.approx(2 * expected, abs=1e-6)
+
+
+def test_mean_is_pooled_over_the_observed_points_of_the_batch():
+    albedo = torch.zeros(2, 1, 1, 4)
+    lidar = torch.tensor([[[[1.0, 0.0, 0.0, 0.0]]], [[[0.5, 0.5, 0.5, 0.0]]]])
+    mask = torch.tensor([[[[1.0, 0.0, 0.0, 0.0]]], [[[1.0, 1.0, 1.0, 0.0]]]])
+    assert intensity_consistency_loss(albedo, lidar, mask).item() == pytest.approx(2.5 / 4)
+
+
+def test_ignores_unobserved_points():
+    albedo, lidar = torch.rand(2, 3, 8, 8), torch.rand(2, 1, 8, 8)
+    mask = torch.rand(2, 1, 8, 8) > 0.5
+    noisy = torch.where(mask, lidar, torch.rand(2, 1, 8, 8))
+    for normalize in (False, True):
+        torch.testing.assert_close(
+            intensity_consistency_loss(albedo, lidar, mask, normalize),
+            intensity_consistency_loss(albedo, noisy, mask, normalize),
+        )
+
+
+def test_normalize_removes_scale_and_offset():
+    lidar = torch.rand(2, 1, 8, 8)
+    albedo = (0.4 * lidar + 0.3).expand(2, 3, 8, 8)
+    mask = torch.rand(2, 1, 8, 8) > 0.3
+    assert intensity_consistency_loss(albedo, lidar, mask).item() > 0.05
+    value = intensity_consistency_loss(albedo, lidar, mask, normalize=True, eps=1e-10)
+    assert value.item() < 1e-4
+
+
+@pytest.mark.parametrize("normalize", [False, True])
+def test_empty_mask(normalize):
+    albedo = torch.rand(2, 3, 8, 8, requires_grad=True)
+    value = intensity_consistency_loss(
+        albedo, torch.rand(2, 1, 8, 8), torch.zeros(2, 1, 8, 8), normalize
+    )
+    assert value.item() == 0.0
+    value.backward()
+    assert torch.isfinite(albedo.grad).all() and (albedo.grad == 0).all()
+
+
+@pytest.mark.parametrize("normalize", [False, True])
+def test_gradcheck(normalize):
+    albedo = torch.rand(2, 3, 3, 3, dtype=torch.float64, requires_grad=True)
+    lidar = torch.rand(2, 1, 3, 3, dtype=torch.float64, requires_grad=True)
+    mask = (torch.rand(2, 1, 3, 3) > 0.4).double()
+    mask[:, :, 0, :2] = 1.0
+    fn = lambda a, b: intensity_consistency_loss(a, b, mask, normalize)  # noqa: E731
+    assert gradcheck(fn, (albedo, lidar))
+
+
+@pytest.mark.parametrize("normalize", [False, True])
+@pytest.mark.parametrize("reduction", ["mean", "sum", "none"])
+def test_reductions_and_module_equals_function(normalize, reduction):
+    albedo, lidar = torch.rand(2, 3, 8, 8), torch.rand(2, 1, 8, 8)
+    mask = (torch.rand(2, 1, 8, 8) > 0.5).float()
+    none = intensity_consistency_loss(albedo, lidar, mask, normalize, reduction="none")
+    assert none.shape == (2, 1, 8, 8) and (none * (1 - mask)).abs().sum() == 0
+    torch.testing.assert_close(
+        intensity_consistency_loss(albedo, lidar, mask, normalize), none.sum() / mask.sum()
+    )
+    torch.testing.assert_close(
+        IntensityConsistencyLoss(normalize, reduction=reduction)(albedo, lidar, mask),
+        intensity_consistency_loss(albedo, lidar, mask, normalize, reduction=reduction),
+    )
+
+
+def test_gray_albedo_accepted():
+    gray, lidar, mask = torch.rand(1, 1, 4, 4), torch.rand(1, 1, 4, 4), torch.ones(1, 1, 4, 4)
+    expected = (gray - lidar).abs().mean()
+    torch.testing.assert_close(intensity_consistency_loss(gray, lidar, mask), expected)
+
+
+def test_invalid_inputs():
+    albedo, mask = torch.rand(1, 3, 4, 4), torch.ones(1, 1, 4, 4)
+    with pytest.raises(
+        ValueError, match=r"lidar must have shape \(B, 1, H, W\), got \(1, 3, 4, 4\)"
+    ):
+        intensity_consistency_loss(albedo, torch.rand(1, 3, 4, 4), mask)
+    with pytest.raises(ValueError, match=r"\(1, 3, 4, 4\) and \(1, 1, 4, 2\)"):
+        intensity_consistency_loss(albedo, torch.rand(1, 1, 4, 4), torch.ones(1, 1, 4, 2))
+    with pytest.raises(ValueError, match=r"albedo must have shape"):
+        intensity_consistency_loss(torch.rand(1, 2, 4, 4), torch.rand(1, 1, 4, 4), mask)
