@@ -7,8 +7,10 @@ same domain as the ground truth, and an optional (H, W) boolean ``valid`` mask.
   ``t - alpha p`` over the valid pixels (and channels).
 - si-LMSE (MPI-Sintel convention): the mean si-MSE over square windows of 10 % of the
   larger side, shifted by half a window, one scale per window.
-- DSSIM: ``(1 - SSIM) / 2`` (kornia, 11 x 11 Gaussian window, ``max_val = 1``) of the
-  scale-matched prediction ``alpha p``, averaged over the valid pixels.
+- DSSIM: ``(1 - SSIM) / 2`` of the scale-matched prediction ``alpha p`` (the value of
+  ``kornia.losses.ssim_loss``: 11-tap Gaussian window, sigma 1.5, reflect padding,
+  ``max_val = 1``; computed with OpenCV, checked against kornia in the tests), averaged
+  over the valid pixels.
 - Shadow leakage (liet's own measure): for pixels of the same material, the ratio of
   the median predicted albedo gray inside cast shadow to outside; 1.0 = no shadow left
   in the albedo, the input image scores the shadow's darkness. "Same material" = the
@@ -28,7 +30,6 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-import torch
 
 from liet.data.judgments import ImageJudgments
 
@@ -36,6 +37,7 @@ __all__ = [
     "si_mse",
     "si_lmse",
     "dssim",
+    "ssim_map",
     "gray",
     "shadow_leakage",
     "shadow_leakage_terms",
@@ -125,6 +127,43 @@ def si_lmse(
     return float(np.mean(np.maximum(err[ok], 0.0) / n[ok]))
 
 
+def _gaussian_1d(window_size: int, sigma: float = 1.5) -> np.ndarray:
+    x = np.arange(window_size, dtype=np.float64) - window_size // 2
+    if window_size % 2 == 0:
+        x += 0.5
+    k = np.exp(-(x**2) / (2.0 * sigma**2))
+    return k / k.sum()
+
+
+def ssim_map(
+    a: np.ndarray, b: np.ndarray, window_size: int = 11, max_val: float = 1.0, eps: float = 1e-12
+) -> np.ndarray:
+    """Per-pixel SSIM of two (H, W, C) arrays, with the conventions of ``kornia.metrics.ssim``.
+
+    A sampled Gaussian window (sigma 1.5, ``window_size`` taps), reflect padding ("same"
+    size), ``c1 = (0.01 max_val)^2``, ``c2 = (0.03 max_val)^2``, ``eps`` added to the
+    denominator; computed in float64 with OpenCV (fast on the CPU for one image).
+
+    Returns:
+        (H, W, C) float64 SSIM values.
+    """
+    k = _gaussian_1d(window_size)
+
+    def blur(x: np.ndarray) -> np.ndarray:
+        out = cv2.sepFilter2D(x, cv2.CV_64F, k, k, borderType=cv2.BORDER_REFLECT_101)
+        return out.reshape(x.shape)
+
+    a, b = np.ascontiguousarray(a, np.float64), np.ascontiguousarray(b, np.float64)
+    c1, c2 = (0.01 * max_val) ** 2, (0.03 * max_val) ** 2
+    mu1, mu2 = blur(a), blur(b)
+    s1 = blur(a * a) - mu1 * mu1
+    s2 = blur(b * b) - mu2 * mu2
+    s12 = blur(a * b) - mu1 * mu2
+    num = (2 * mu1 * mu2 + c1) * (2 * s12 + c2)
+    den = (mu1 * mu1 + mu2 * mu2 + c1) * (s1 + s2 + c2)
+    return num / (den + eps)
+
+
 def dssim(
     pred: np.ndarray,
     target: np.ndarray,
@@ -133,27 +172,22 @@ def dssim(
 ) -> float:
     """``(1 - SSIM) / 2`` of the scale-matched prediction, averaged over valid pixels.
 
+    The per-pixel value is that of ``kornia.losses.ssim_loss`` (clamped to [0, 1]; see
+    :func:`ssim_map`), averaged over channels and then over the valid pixels.
+
     Args:
         pred, target: (H, W, C) float arrays (target in [0, 1]).
         valid: optional (H, W) bool mask.
-        window_size: the Gaussian SSIM window (reduced to fit tiny images).
+        window_size: the Gaussian SSIM window.
     """
-    import kornia
-
     _check_pair(pred, target)
-    h, w, _ = pred.shape
     m = _valid(valid, pred.shape)
     if not m.any():
         return float("nan")
     p, t = pred.astype(np.float64), target.astype(np.float64)
     spp = float((p[m] ** 2).sum())
     alpha = float((t[m] * p[m]).sum()) / spp if spp > 0 else 0.0
-    ws = min(window_size, min(h, w) if min(h, w) % 2 else min(h, w) - 1)
-    ws = max(ws, 1)
-    a = torch.from_numpy(alpha * p).permute(2, 0, 1)[None].float()
-    b = torch.from_numpy(t).permute(2, 0, 1)[None].float()
-    ssim_map = kornia.metrics.ssim(a, b, ws, max_val=1.0)  # (1, C, H, W)
-    d = ((1.0 - ssim_map) / 2.0).mean(1)[0].numpy()
+    d = np.clip((1.0 - ssim_map(alpha * p, t, window_size)) / 2.0, 0.0, 1.0).mean(-1)
     return float(d[m].mean())
 
 

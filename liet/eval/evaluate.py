@@ -109,13 +109,25 @@ class _SetAccumulator:
 
 
 def _mask(x: Any, name: str) -> np.ndarray:
-    """(H, W) bool from a mask array / tensor (float > 0.5, uint8 > 127, bool)."""
-    a = as_hwc(x, name) if not (isinstance(x, np.ndarray) and x.dtype == np.bool_) else x
-    if a.ndim == 3:
-        a = a[..., 0]
+    """(H, W) bool from a mask array or tensor: bool, uint8 > 127, uint16 > 32767, float > 0.5.
+
+    Accepts (H, W), (1, H, W) and (H, W, 1).
+    """
+    if isinstance(x, torch.Tensor):
+        x = x.detach().cpu()
+        x = x.numpy() if x.dtype == torch.bool else x.float().numpy()
+    a = np.asarray(x)
+    if a.ndim == 3 and 1 in (a.shape[0], a.shape[-1]):
+        a = a[0] if a.shape[0] == 1 else a[..., 0]
+    if a.ndim != 2:
+        raise ValueError(f"{name} must have shape (H, W), got {a.shape}")
     if a.dtype == np.bool_:
         return a
-    return _to_float(a) > 0.5
+    if a.dtype == np.uint8:
+        return a > 127
+    if a.dtype == np.uint16:
+        return a > 32767
+    return a.astype(np.float64) > 0.5
 
 
 def _resize(a: np.ndarray, h: int, w: int) -> np.ndarray:

@@ -1,6 +1,6 @@
 """Models of the zoo, their parts and the registries that assemble them."""
 
-from . import discriminators, encoders, generators, mappings, zoo  # noqa: F401  (registration)
+from . import baselines, discriminators, encoders, generators, mappings, zoo  # noqa: F401  (registration)
 from ._registry import (
     DISCRIMINATORS,
     ENCODERS,
@@ -15,11 +15,6 @@ from .config import ModelConfig
 from .intrinsic import Architecture, Domain, IntrinsicModel
 from .weights import WeightsError, load_model, save_model
 
-try:  # the classic baselines register themselves
-    from . import baselines as _baselines  # noqa: F401
-except ImportError as _e:  # pragma: no cover - only while baselines.py is absent
-    if "baselines" not in str(_e):
-        raise
 
 __all__ = [
     "Architecture",
