@@ -17,6 +17,7 @@ _COMMAND_MODULES = (
     "liet.models._cli",
     "liet.eval._cli",
     "liet.inference._cli",
+    "liet.iqa._cli",
     "liet.train._cli",
 )
 

@@ -13,7 +13,8 @@ import torch  # noqa: E402
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("LIET_SHARED_DIR", REPO.parent / "shared"))
 
-torch.set_num_threads(min(2, os.cpu_count() or 1))
+# Tiny test networks run fastest on one thread (and DDP tests start two processes).
+torch.set_num_threads(1)
 
 
 @pytest.fixture(autouse=True)

@@ -1,0 +1,207 @@
+"""``liet decompose``, ``liet export`` and ``liet ls`` (plus ``liet iqa`` from :mod:`liet.iqa`).
+
+Examples::
+
+    liet decompose photos/ extra.jpg --checkpoint runs/liet/last.safetensors --out out/
+    liet decompose photos/ --model retinex --out out/ --max-side 1024 --side-by-side
+    liet decompose scans/image --checkpoint iid_li.safetensors --lidar scans/lidar --out out/
+    liet export --checkpoint runs/liet/last.safetensors --onnx liet.onnx --size 256x320
+    liet ls
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+__all__ = ["register"]
+
+
+def _err(msg: str) -> None:
+    print(f"error: {msg}", file=sys.stderr)
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        h, w = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected HxW, e.g. 256x320, got {text!r}") from None
+    if h < 4 or w < 4:
+        raise argparse.ArgumentTypeError(f"size must be at least 4x4, got {text!r}")
+    return h, w
+
+
+def _positive(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return v
+
+
+# ------------------------------------------------------------------------- decompose
+def _decompose(args: argparse.Namespace) -> int:
+    from tqdm.auto import tqdm
+
+    from liet.inference.decompose import decompose_files, load_inference_model
+
+    def warn(msg: str) -> None:
+        print(f"warning: {msg}", file=sys.stderr)
+
+    try:
+        model = load_inference_model(args.model, args.checkpoint, args.device, warn=warn)
+    except (ValueError, KeyError, FileNotFoundError) as e:  # WeightsError is a ValueError
+        _err(str(e).strip("'\""))
+        return 2
+    if getattr(model, "needs_lidar", False) and args.lidar is None:
+        name = model.config.get("name", type(model).__name__)
+        _err(f"model {name!r} needs LiDAR intensity at inference: pass --lidar DIR, a folder "
+             "of <name>.png 16-bit intensity maps (mask: DIR/../mask/<name>.png if present, "
+             "else intensity > 0)")
+        return 2
+
+    def report(res) -> None:
+        if not res.ok:
+            tqdm.write(f"error: {res.error}", file=sys.stderr)
+
+    try:
+        results = decompose_files(
+            model, args.inputs, args.out, lidar_dir=args.lidar, max_side=args.max_side,
+            side_by_side=args.side_by_side, batch_size=args.batch_size, device=args.device,
+            precision=args.precision, progress=None, on_result=report,
+        )
+    except ValueError as e:
+        _err(str(e))
+        return 2
+    failed = [r for r in results if not r.ok]
+    done = len(results) - len(failed)
+    if not results:
+        _err("no input images found (folders are searched for png/jpg/jpeg/webp files)")
+        return 1
+    print(f"decomposed {done} of {len(results)} image(s) into {args.out}")
+    if failed:
+        print(f"{len(failed)} failed:", file=sys.stderr)
+        for r in failed:
+            print(f"  {r.path}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _add_decompose(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "decompose",
+        help="decompose photos into <name>_albedo.png and <name>_shade.png",
+        description=(
+            "Decompose images (files, or folders of png/jpg/jpeg/webp files, non-recursive) "
+            "into 8-bit <name>_albedo.png and <name>_shade.png (round(x * 255)). Any size; "
+            "--max-side shrinks the longer side first (area interpolation) and the outputs "
+            "are written at that size. Images of the same size share batches. An unreadable "
+            "file is reported and skipped; the exit status is 1 if any failed."
+        ),
+    )
+    p.add_argument("inputs", nargs="+", metavar="INPUT", help="image files and/or folders")
+    which = p.add_mutually_exclusive_group(required=True)
+    which.add_argument("--model", metavar="NAME",
+                       help="registered model with default config and RANDOM weights "
+                            "(for parameter-free baselines such as retinex)")
+    which.add_argument("--checkpoint", metavar="FILE", help="trained model (.safetensors)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--lidar", metavar="DIR",
+                   help="IID-LI: folder of <name>.png 16-bit LiDAR intensity (value / 65535); "
+                        "valid pixels from DIR/../mask/<name>.png if present, else value > 0")
+    p.add_argument("--max-side", type=_positive, metavar="N",
+                   help="shrink so the longer side is at most N pixels before inference")
+    p.add_argument("--side-by-side", action="store_true",
+                   help="also write <name>_side.png: input | albedo | shade")
+    p.add_argument("--batch-size", type=_positive, default=1, metavar="N",
+                   help="images per forward pass (same-size images only; default 1)")
+    p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"),
+                   help="default auto: cuda if available")
+    p.add_argument("--precision", default="fp32", choices=("fp32", "bf16"),
+                   help="bf16 runs under torch.autocast (default fp32)")
+    p.set_defaults(func=_decompose)
+
+
+# ------------------------------------------------------------------------- export
+def _export(args: argparse.Namespace) -> int:
+    from liet.inference.decompose import load_inference_model
+    from liet.inference.export import ExportError, export_onnx
+
+    try:
+        model = load_inference_model(checkpoint=args.checkpoint, device="cpu")
+    except (ValueError, FileNotFoundError) as e:
+        _err(str(e))
+        return 2
+    try:
+        report = export_onnx(model, args.onnx, opset=args.opset, example_size=args.size,
+                             check=not args.no_check, atol=args.atol)
+    except (ExportError, ModuleNotFoundError, ValueError) as e:
+        _err(str(e))
+        return 1
+    name = model.config.get("name", type(model).__name__)
+    print(f"wrote {report.path}: {name}, opset {report.opset}, input 'image' (B, 3, H, W) in "
+          "[0, 1], outputs 'albedo', 'shade'; dynamic B, H, W (padding is in the graph)")
+    if report.max_abs_diff is None:
+        print("check skipped" + ("" if args.no_check else " (onnxruntime not installed)"))
+    else:
+        sizes = ", ".join(f"{b}x3x{h}x{w}" for b, h, w in report.checked_sizes)
+        print(f"onnxruntime vs PyTorch on {sizes}: max abs diff {report.max_abs_diff:.3g} "
+              f"(<= {args.atol:g})")
+    return 0
+
+
+def _add_export(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "export",
+        help="export a model's image-only inference path to ONNX",
+        description=(
+            "Export LIET / USI3D (any image-only model) to ONNX: input 'image' (B, 3, H, W) "
+            "in [0, 1], outputs 'albedo' and 'shade', dynamic B, H and W (the graph pads H and "
+            "W to a multiple of 4 itself). When onnxruntime is installed the graph is checked "
+            "against PyTorch (fails if the max abs diff exceeds --atol). Models that need "
+            "LiDAR (IID-LI) cannot be exported."
+        ),
+    )
+    p.add_argument("--checkpoint", required=True, metavar="FILE", help="model (.safetensors)")
+    p.add_argument("--onnx", required=True, metavar="OUT", help="ONNX file to write")
+    p.add_argument("--opset", type=int, default=17, help="ONNX opset (default 17)")
+    p.add_argument("--size", type=_size, default=(256, 256), metavar="HxW",
+                   help="example input size for tracing and the check (default 256x256)")
+    p.add_argument("--atol", type=float, default=1e-3, help="allowed max abs diff (1e-3)")
+    p.add_argument("--no-check", action="store_true", help="skip the onnxruntime check")
+    p.set_defaults(func=_export)
+
+
+# ------------------------------------------------------------------------- ls
+def _ls(args: argparse.Namespace) -> int:
+    import liet
+    from liet.inference.listing import format_listing, list_recipes, model_info, recipes_dir
+
+    models = [model_info(n) for n in liet.list_models()]
+    root = recipes_dir()
+    print(format_listing(models, liet.models.list_parts(), list_recipes(root), root))
+    return 0
+
+
+def _add_ls(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "ls",
+        help="list models (with parameter counts), parts, recipes and presets",
+        description="List the registered models (parameter count at the default config), "
+                    "the registered parts, and the repository's recipes with their presets "
+                    "(the first comment line of each config = its launch command).",
+    )
+    p.set_defaults(func=_ls)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``decompose``, ``export``, ``ls`` and ``iqa`` to the ``liet`` parser."""
+    _add_decompose(sub)
+    _add_export(sub)
+    _add_ls(sub)
+    if "iqa" not in sub.choices:  # unless liet.cli already lists liet.iqa._cli
+        from liet.iqa._cli import register as register_iqa
+
+        register_iqa(sub)
