@@ -83,7 +83,10 @@ _FSVG_FILE = re.compile(r"^(?P<id>.+)_(?P<kind>final|albedo)$")
 
 
 def _fsvg_id(token: str) -> str:
-    """An FSVG list entry (``00001``, ``00001_final.webp``, ``gta_train/00001_albedo.webp``) -> id."""
+    """An FSVG list entry -> its id.
+
+    Entries may be ``00001``, ``00001_final.webp`` or ``gta_train/00001_albedo.webp``.
+    """
     stem = os.path.basename(token)
     base, ext = os.path.splitext(stem)
     if ext.lower() in IMAGE_EXTENSIONS:
@@ -146,14 +149,20 @@ class FSVGDataset(Dataset):
                 frames.setdefault((m.group("id"), m.group("kind")), path)
         list_file = self.root / "gt_sets" / f"gta_{split}.txt"
         if list_file.is_file():
-            ids = [_fsvg_id(line.split()[0]) for line in list_file.read_text().splitlines() if line.strip()]
+            ids = [
+                _fsvg_id(line.split()[0])
+                for line in list_file.read_text().splitlines()
+                if line.strip()
+            ]
             if not ids:
                 raise DatasetError(f"empty split: {list_file} lists no frames")
             source = str(list_file)
         else:
             ids = sorted({i for (i, kind) in frames if kind == "final"})
             if not ids:
-                raise DatasetError(f"{folder} holds no <id>_final.* frames (and there is no {list_file})")
+                raise DatasetError(
+                    f"{folder} holds no <id>_final.* frames (and there is no {list_file})"
+                )
             source = str(folder)
         needed = ("albedo",) if domain == "albedo" else ("final", "albedo")
         self._files: list[dict[str, Path]] = []
@@ -161,7 +170,9 @@ class FSVGDataset(Dataset):
             entry: dict[str, Path] = {}
             for kind in needed:
                 if (i, kind) not in frames:
-                    raise DatasetError(f"{source} lists {i!r}, but {folder}/{i}_{kind}.webp is missing")
+                    raise DatasetError(
+                        f"{source} lists {i!r}, but {folder}/{i}_{kind}.webp is missing"
+                    )
                 entry[kind] = frames[(i, kind)]
             self._files.append(entry)
         self.names: list[str] = list(ids)
@@ -178,7 +189,8 @@ class FSVGDataset(Dataset):
             final = read_image(files["final"])
             if final.shape != albedo.shape:
                 raise DatasetError(
-                    f"size mismatch: {files['final']} is {final.shape[:2]}, {files['albedo']} is {albedo.shape[:2]}"
+                    f"size mismatch: {files['final']} is {final.shape[:2]}, "
+                    f"{files['albedo']} is {albedo.shape[:2]}"
                 )
             sample = np.clip(final / np.maximum(albedo, np.float32(self.albedo_floor)), 0.0, 1.0)
         item: dict[str, Any] = {"image": _chw(sample), "name": self.names[index]}
@@ -187,7 +199,10 @@ class FSVGDataset(Dataset):
         return item
 
     def __repr__(self) -> str:
-        return f"{type(self).__name__}({str(self.root)!r}, domain={self.domain!r}, split={self.split!r}, {len(self)} frames)"
+        return (
+            f"{type(self).__name__}({str(self.root)!r}, domain={self.domain!r}, "
+            f"split={self.split!r}, {len(self)} frames)"
+        )
 
 
 def domain_dataset(
@@ -200,9 +215,10 @@ def domain_dataset(
 ) -> DomainDataset | FSVGDataset:
     """Open the ``domain`` ("albedo" or "shade") samples under ``root``, whichever layout.
 
-    ``root`` may be an FSVG folder (see :func:`is_fsvg_root`), a domain root holding
-    ``albedo/`` and ``shade/`` folders, or a paired dataset whose ``domains/`` folder holds
-    them (the synthetic dataset's layout).
+    ``root`` may be an FSVG folder (see :func:`is_fsvg_root`), a dataset whose ``domains/``
+    folder holds ``albedo/`` and ``shade/`` (the synthetic dataset's layout; checked first,
+    since a paired dataset's own ``albedo/`` and ``shade/`` are its ground truth), or a
+    domain root holding ``albedo/`` and ``shade/`` directly.
 
     Raises:
         DatasetError: no layout matches.
@@ -211,10 +227,10 @@ def domain_dataset(
     root = Path(root)
     if is_fsvg_root(root):
         return FSVGDataset(root, domain, split, transform, albedo_floor)
-    for candidate in (root / domain, root / "domains" / domain):
+    for candidate in (root / "domains" / domain, root / domain):
         if candidate.is_dir():
             return DomainDataset(candidate, transform)
     raise DatasetError(
-        f"no {domain} samples under {root}: expected {root / domain}/, {root / 'domains' / domain}/ "
-        "or FSVG's gta_<split>/ layout"
+        f"no {domain} samples under {root}: expected {root / 'domains' / domain}/, "
+        f"{root / domain}/ or FSVG's gta_<split>/ layout"
     )

@@ -59,7 +59,9 @@ def list_files(folder: str | os.PathLike, extensions: tuple[str, ...]) -> dict[s
         if path.suffix.lower() not in extensions:
             continue
         if path.stem in out:
-            raise DatasetError(f"two files named {path.stem!r} in {folder}: {out[path.stem].name}, {path.name}")
+            raise DatasetError(
+                f"two files named {path.stem!r} in {folder}: {out[path.stem].name}, {path.name}"
+            )
         out[path.stem] = path
     return out
 
@@ -80,7 +82,7 @@ def read_image(path: str | os.PathLike) -> np.ndarray:
     """Read an RGB image as float32 (H, W, 3) in [0, 1] (stored values, not linearised).
 
     8-bit files are divided by 255 and 16-bit files by 65535; gray images are repeated to
-    three channels and an alpha channel is dropped.
+    three channels and an alpha channel is dropped (RGBA -> RGB, gray + alpha -> gray).
 
     Raises:
         DatasetError: missing, unreadable or corrupt file, or an unsupported
@@ -96,8 +98,8 @@ def read_image(path: str | os.PathLike) -> np.ndarray:
         raise DatasetError(f"{path}: unsupported image sample type {arr.dtype} (need 8 or 16 bit)")
     if arr.ndim == 2:
         arr = np.repeat(arr[:, :, None], 3, axis=2)
-    elif arr.ndim == 3 and arr.shape[2] == 1:
-        arr = np.repeat(arr, 3, axis=2)
+    elif arr.ndim == 3 and arr.shape[2] in (1, 2):  # gray, gray + alpha
+        arr = np.repeat(arr[:, :, :1], 3, axis=2)
     elif arr.ndim == 3 and arr.shape[2] == 3:
         arr = arr[:, :, ::-1]
     elif arr.ndim == 3 and arr.shape[2] == 4:
@@ -128,18 +130,23 @@ def read_lidar(path: str | os.PathLike) -> np.ndarray:
             raise DatasetError(f"cannot read {path}: {e}") from e
         if not isinstance(arr, np.ndarray) or not np.issubdtype(arr.dtype, np.floating):
             raise DatasetError(
-                f"{path}: a LiDAR .npy map must hold floats in [0, 1], got dtype {getattr(arr, 'dtype', None)}"
+                f"{path}: a LiDAR .npy map must hold floats in [0, 1], "
+                f"got dtype {getattr(arr, 'dtype', None)}"
             )
         if arr.ndim == 3 and 1 in (arr.shape[0], arr.shape[2]):
             arr = arr.reshape(arr.shape[1:] if arr.shape[0] == 1 else arr.shape[:2])
         if arr.ndim != 2:
-            raise DatasetError(f"{path}: a LiDAR map must be one channel (H, W), got shape {arr.shape}")
+            raise DatasetError(
+                f"{path}: a LiDAR map must be one channel (H, W), got shape {arr.shape}"
+            )
         arr = arr.astype(np.float32, copy=False)
         if not np.isfinite(arr).all():
             raise DatasetError(f"{path}: LiDAR intensity holds NaN or infinite values")
         lo, hi = float(arr.min()), float(arr.max())
         if lo < 0.0 or hi > 1.0:
-            raise DatasetError(f"{path}: LiDAR intensity must lie in [0, 1], found [{lo:.4g}, {hi:.4g}]")
+            raise DatasetError(
+                f"{path}: LiDAR intensity must lie in [0, 1], found [{lo:.4g}, {hi:.4g}]"
+            )
         return np.ascontiguousarray(arr)
     if suffix != ".png":
         raise DatasetError(f"{path}: a LiDAR map must be a 16-bit .png or a float .npy file")
@@ -196,7 +203,9 @@ def write_lidar(path: str | os.PathLike, intensity: np.ndarray) -> None:
         np.save(path, intensity.astype(np.float32))
         return
     if intensity.dtype != np.uint16:
-        intensity = np.clip(np.rint(intensity.astype(np.float64) * 65535.0), 0, 65535).astype(np.uint16)
+        intensity = np.clip(np.rint(intensity.astype(np.float64) * 65535.0), 0, 65535).astype(
+            np.uint16
+        )
     _imwrite(path, intensity)
 
 

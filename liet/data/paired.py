@@ -116,7 +116,9 @@ class PairedDataset(Dataset):
         lidars = list_files(self.root / "lidar", LIDAR_EXTENSIONS)
         for name, path in images.items():
             if name not in lidars:
-                raise DatasetError(f"image without a LiDAR map: {path} (no lidar/{name}.png or .npy)")
+                raise DatasetError(
+                    f"image without a LiDAR map: {path} (no lidar/{name}.png or .npy)"
+                )
         for name, path in lidars.items():
             if name not in images:
                 raise DatasetError(f"LiDAR map without an image: {path} (no image/{name}.*)")
@@ -133,7 +135,9 @@ class PairedDataset(Dataset):
                 names = read_split(split_file)
                 for name in names:
                     if name not in images:
-                        raise DatasetError(f"{split_file} names {name!r}, but there is no image/{name}.*")
+                        raise DatasetError(
+                            f"{split_file} names {name!r}, but there is no image/{name}.*"
+                        )
         self.names: list[str] = names
         self._images = {n: images[n] for n in names}
         self._lidars = {n: lidars[n] for n in names}
@@ -141,7 +145,9 @@ class PairedDataset(Dataset):
         self._gt: dict[str, dict[str, Path]] = {}
         if ground_truth:
             for key in GROUND_TRUTH_KEYS:
-                files = self._optional_folder(key, (".png",) if key == "shadow" else IMAGE_EXTENSIONS)
+                files = self._optional_folder(
+                    key, (".png",) if key == "shadow" else IMAGE_EXTENSIONS
+                )
                 if files is not None:
                     self._gt[key] = files
 
@@ -152,7 +158,9 @@ class PairedDataset(Dataset):
         files = list_files(folder, extensions)
         for name in self.names:
             if name not in files:
-                raise DatasetError(f"{folder} exists but has no file for {name!r} ({self._images[name]})")
+                raise DatasetError(
+                    f"{folder} exists but has no file for {name!r} ({self._images[name]})"
+                )
         return {n: files[n] for n in self.names}
 
     @property
@@ -215,8 +223,11 @@ class PairedDataset(Dataset):
                 if len(errors) >= max_errors:
                     break
         if errors:
-            raise DatasetError(f"{len(errors)} problem(s) in {self.root}:\n  " + "\n  ".join(errors))
+            raise DatasetError(
+                f"{len(errors)} problem(s) in {self.root}:\n  " + "\n  ".join(errors)
+            )
 
     def __repr__(self) -> str:
         gt = f", ground truth {list(self._gt)}" if self._gt else ""
-        return f"{type(self).__name__}({str(self.root)!r}, split={self.split!r}, {len(self)} items{gt})"
+        name = type(self).__name__
+        return f"{name}({str(self.root)!r}, split={self.split!r}, {len(self)} items{gt})"

@@ -26,7 +26,9 @@ CONTINUOUS_KEYS: tuple[str, ...] = ("image", "albedo", "shade")
 #: Item entries resampled with nearest neighbour: (1, H, W) maps.
 SPARSE_KEYS: tuple[str, ...] = ("lidar", "mask", "shadow")
 
-_MASK_ARGS = {DataKey.MASK: {"resample": Resample.NEAREST, "align_corners": None, "antialias": False}}
+_MASK_ARGS = {
+    DataKey.MASK: {"resample": Resample.NEAREST, "align_corners": None, "antialias": False}
+}
 
 
 def _pair(size: int | tuple[int, int]) -> tuple[int, int]:
@@ -154,4 +156,3 @@ class TrainTransform:
         if self._color is not None:
             out["image"] = self._color(out["image"].unsqueeze(0)).squeeze(0).clamp(0.0, 1.0)
         return out
-
