@@ -20,7 +20,14 @@ Example:
 
 from liet.data.judgments import ImageJudgments, Judgments, load_judgments
 from liet.eval.dense import dssim, shadow_leakage, si_lmse, si_mse
-from liet.eval.evaluate import Evaluator, evaluate, evaluate_model, find_judgments, list_split
+from liet.eval.evaluate import (
+    Evaluator,
+    dataset_encoding,
+    evaluate,
+    evaluate_model,
+    find_judgments,
+    list_split,
+)
 from liet.eval.report import format_table, write_csv, write_json
 from liet.eval.whdr import classification_scores, confusion_matrix, linearize, whdr
 
@@ -33,6 +40,7 @@ __all__ = [
     "dssim",
     "evaluate",
     "evaluate_model",
+    "dataset_encoding",
     "find_judgments",
     "format_table",
     "linearize",

@@ -52,9 +52,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--batch-size", type=int, default=1, help="images per forward pass")
     p.add_argument(
         "--encoding",
-        default="linear",
+        default=None,
         choices=("linear", "srgb", "gamma"),
-        help="how to read model outputs (default linear: as given)",
+        help="how to read model outputs (default: as the dataset's VERSION.json declares; "
+        "gamma for the synthetic data, else linear: as given)",
     )
     p.add_argument("--delta", type=float, default=0.10, help="WHDR ratio margin (default 0.10)")
     p.add_argument(

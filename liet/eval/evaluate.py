@@ -518,6 +518,27 @@ def _batches(root: Path, names: list[str], batch_size: int, lidar: bool) -> Iter
         yield emit()
 
 
+def dataset_encoding(root: str | os.PathLike) -> str:
+    """How a dataset folder's 8-bit files encode light, as its ``VERSION.json`` declares.
+
+    ``"gamma"`` for the embedded synthetic dataset (pure power 2.2, judgments labelled on
+    the linear ground-truth albedo), ``"linear"`` when nothing is declared (the LIET
+    paper's convention for NTT-IID: model outputs are scored as given).
+    """
+    import json
+
+    stamp = Path(root) / "VERSION.json"
+    if not stamp.is_file():
+        return "linear"
+    try:
+        meta = json.loads(stamp.read_text())
+    except (OSError, ValueError):
+        return "linear"
+    if "encoding" in meta:
+        return str(meta["encoding"])
+    return "gamma" if meta.get("generator") == "liet.data.synthetic" else "linear"
+
+
 def evaluate_model(
     model: torch.nn.Module,
     root: str | os.PathLike,
@@ -526,7 +547,7 @@ def evaluate_model(
     batch_size: int = 1,
     device: str | torch.device = "cpu",
     judgments: JudgmentsArg = None,
-    encoding: str = "linear",
+    encoding: str | None = None,
     delta: float = 0.10,
     reference_size: tuple[int, int] | None = None,
     strict: bool = False,
@@ -558,7 +579,9 @@ def evaluate_model(
         batch_size: images per ``decompose`` call (runs of same-size images).
         device: where the model runs.
         judgments: override the folder's judgments (a path, a set, or a mapping of sets).
-        encoding: see above.
+        encoding: see above; ``None`` (default) takes the dataset's own declaration
+            (:func:`dataset_encoding`: ``"gamma"`` for the embedded synthetic data, whose
+            judgments are labelled on linear albedo; ``"linear"`` otherwise).
         delta: the WHDR ratio margin.
         reference_size: the CSV reference size; ``None`` (default) = pixels of the
             images in ``<root>/image`` (true of the synthetic data, and of NTT-IID at its
@@ -571,6 +594,8 @@ def evaluate_model(
         The figures of :func:`evaluate`, plus ``n_scored_images``.
     """
     root = Path(root)
+    if encoding is None:
+        encoding = dataset_encoding(root)
     names = list_split(root, split)
     if judgments is None:
         sets: JudgmentsArg = {

@@ -287,6 +287,7 @@ def generate_synthetic_dataset(
         "version": GENERATOR_VERSION,
         "params": cfg,
         "complete": True,
+        "encoding": "gamma",  # files store x ** (1 / 2.2): linearise with x ** 2.2
         "created": time.time(),
         "seconds": round(seconds, 2),
         "workers": workers,
