@@ -195,8 +195,9 @@ def _run_tasks(
                 results.append(_task(t))
                 bar.update(1)
         else:
-            method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
-            with mp.get_context(method).Pool(workers, initializer=_init_worker) as pool:
+            # "spawn", never "fork": a forked child of a process whose OpenCV / OpenMP thread
+            # pools are running can deadlock on a lock some thread held at fork time.
+            with mp.get_context("spawn").Pool(workers, initializer=_init_worker) as pool:
                 for res in pool.imap_unordered(_task, tasks, chunksize=4):
                     results.append(res)
                     bar.update(1)
