@@ -242,7 +242,8 @@ def generate_synthetic_dataset(
     Args:
         out: target folder.
         config: parameters (default :class:`SyntheticConfig()`).
-        workers: worker processes (default: min(2, CPU count)); the output does not depend on it.
+        workers: worker processes (default: min(2, CPU count), or 1 for sets under 64
+            scenes); the output does not depend on it.
         progress: show a tqdm progress bar on stderr.
     """
     config = config or SyntheticConfig()
@@ -250,8 +251,6 @@ def generate_synthetic_dataset(
     if out.exists() and any(out.iterdir()):
         raise DatasetError(f"{out} is not empty; refusing to generate into it")
     out.mkdir(parents=True, exist_ok=True)
-    if workers is None:
-        workers = min(2, os.cpu_count() or 1)
     cfg = config.to_dict()
     tasks = (
         [(str(out), cfg, "test", i) for i in range(config.n_test)]
@@ -259,6 +258,9 @@ def generate_synthetic_dataset(
         + [(str(out), cfg, "albedo", i) for i in range(config.n_domain)]
         + [(str(out), cfg, "shade", i) for i in range(config.n_domain)]
     )
+    if workers is None:
+        # a spawned worker costs seconds of imports: small sets render faster in-process
+        workers = min(2, os.cpu_count() or 1) if len(tasks) >= 64 else 1
     t0 = time.perf_counter()
     results = _run_tasks(tasks, workers, progress)
     seconds = time.perf_counter() - t0
