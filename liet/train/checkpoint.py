@@ -147,29 +147,32 @@ def _resume_file_of(run_dir: Path) -> Path:
     return run_dir / CHECKPOINT_DIR / RESUME_FILE
 
 
-def find_latest_resume(out_dir: str | os.PathLike) -> Path | None:
-    """The newest resume file of ``out_dir`` itself or its run directories, if any."""
+def find_latest_resume(out_dir: str | os.PathLike, prefix: str = "") -> Path | None:
+    """The newest resume file of ``out_dir`` itself or of its run directories whose names
+    start with ``prefix`` (e.g. ``"liet-"``), if any."""
     out_dir = Path(out_dir)
     if not out_dir.is_dir():
         return None
     candidates = [_resume_file_of(out_dir)]
-    candidates += [_resume_file_of(p) for p in out_dir.iterdir() if p.is_dir()]
+    candidates += [_resume_file_of(p) for p in out_dir.iterdir()
+                   if p.is_dir() and p.name.startswith(prefix)]
     existing = [c for c in candidates if c.is_file()]
     if not existing:
         return None
     return max(existing, key=lambda c: (c.stat().st_mtime_ns, str(c)))
 
 
-def resolve_resume(resume: str | None, out_dir: str | os.PathLike) -> Path | None:
+def resolve_resume(resume: str | None, out_dir: str | os.PathLike, prefix: str = "") -> Path | None:
     """The resume file meant by the ``resume`` config key (see :class:`TrainConfig`).
 
-    ``None`` -> ``None``; ``"auto"`` -> the newest in ``out_dir`` or ``None``; a run
+    ``None`` -> ``None``; ``"auto"`` -> the newest in ``out_dir`` (of the run directories
+    named ``<prefix>*``) or ``None``; a run
     directory -> its ``checkpoints/resume.pt``; a file -> itself (it must exist).
     """
     if resume is None or resume == "":
         return None
     if resume == "auto":
-        return find_latest_resume(out_dir)
+        return find_latest_resume(out_dir, prefix)
     path = Path(resume).expanduser()
     if path.is_dir():
         for candidate in (_resume_file_of(path), path / RESUME_FILE):

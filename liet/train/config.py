@@ -13,21 +13,13 @@ Override values are parsed as YAML scalars (``true``, ``null``, ``1e-4``, ``[1, 
 ``model.dim=16`` adds or replaces its ``dim`` key; ``create_model`` itself checks it.
 
 Example:
-    >>> from dataclasses import dataclass, field
-    >>> @dataclass
-    ... class Opt:
-    ...     lr: float = 1e-4
-    >>> @dataclass
-    ... class Cfg:
-    ...     iters: int = 10
-    ...     opt: Opt = field(default_factory=Opt)
-    >>> cfg = load_config(Cfg, overrides=["iters=3", "opt.lr=2e-4"])
-    >>> cfg.iters, cfg.opt.lr
-    (3, 0.0002)
-    >>> load_config(Cfg, overrides=["opt.lrr=1"])
+    >>> cfg = load_config(TrainConfig, overrides=["iters=3", "optim.lr=2e-4", "model.dim=16"])
+    >>> cfg.iters, cfg.optim.lr, cfg.model
+    (3, 0.0002, {'dim': 16})
+    >>> load_config(TrainConfig, overrides=["optim.lrr=1"])
     Traceback (most recent call last):
     ...
-    liet.train.config.ConfigError: unknown config key 'opt.lrr' (did you mean 'opt.lr'?); valid keys under 'opt': lr
+    liet.train.config.ConfigError: unknown config key 'optim.lrr' (did you mean 'optim.lr'?); valid keys under 'optim': lr, beta1, beta2, weight_decay, lr_step, lr_gamma
 """
 
 from __future__ import annotations
@@ -70,7 +62,8 @@ class DataConfig:
     Attributes:
         root: paired dataset root in the layout of docs/DATA.md; ``None``: the embedded
             synthetic dataset (generated once by ``liet.data.ensure_synthetic_dataset``).
-        domains: root of the unpaired ``albedo/`` and ``shade/`` samples; ``None``:
+        domains: the unpaired albedo and shade samples: a folder holding ``albedo/`` and
+            ``shade/``, or FSVG's layout (``liet.data.domain_dataset``); ``None``:
             ``<root>/domains`` (where the synthetic set keeps them).
         train_split, test_split: split names (``splits/<name>.txt``).
         crop: side of the random square crops (a multiple of 4, at least 64 for the
@@ -112,12 +105,15 @@ class TrainConfig:
 
     Attributes:
         iters: total training iterations (one discriminator + one generator step each).
+        max_train_minutes: stop (checkpointing, logging and evaluating as at the last
+            iteration) once this much wall time has been spent training; ``None``: no limit.
         seed: seeds model init, data order, augmentation and the objectives' noise.
         device: ``auto`` (CUDA when available), ``cpu``, ``cuda`` or ``cuda:N``; under
             torchrun each process takes ``cuda:LOCAL_RANK``.
         precision: ``fp32`` or ``bf16`` (autocast of the forward passes; weights stay fp32).
         channels_last: keep weights and activations in channels-last memory format.
         deterministic: ``torch.use_deterministic_algorithms`` and no cuDNN benchmarking.
+        threads: CPU threads for torch (``torch.set_num_threads``); 0 keeps torch's default.
         out_dir: parent of the run directories ``<out_dir>/<recipe>-<timestamp>``.
         run_dir: write the run exactly here instead (``out_dir`` is then unused).
         resume: ``None`` (new run), ``auto`` (newest run in ``out_dir`` that has a resume
@@ -133,11 +129,13 @@ class TrainConfig:
     """
 
     iters: int = 1_000_000
+    max_train_minutes: float | None = None
     seed: int = 0
     device: str = "auto"
     precision: Literal["fp32", "bf16"] = "fp32"
     channels_last: bool = False
     deterministic: bool = False
+    threads: int = 0
     out_dir: str = "runs"
     run_dir: str | None = None
     resume: str | None = None
@@ -154,6 +152,10 @@ class TrainConfig:
 
     def validate(self) -> None:
         """Checks that need more than one value's type; raises :class:`ConfigError`."""
+        if self.max_train_minutes is not None and self.max_train_minutes <= 0:
+            raise ConfigError(f"max_train_minutes: must be > 0 or null, got {self.max_train_minutes}")
+        if self.threads < 0:
+            raise ConfigError(f"threads: must be >= 0 (0 = torch's default), got {self.threads}")
         if self.iters < 1:
             raise ConfigError(f"iters: must be >= 1, got {self.iters}")
         for key in ("log_every", "image_every", "eval_every", "save_every"):
@@ -177,6 +179,18 @@ class TrainConfig:
                 raise ConfigError(f"optim.{key}: must be in [0, 1), got {getattr(o, key)}")
         if not isinstance(self.model, dict):  # pragma: no cover - the loader checks it
             raise ConfigError("model: must be a mapping")
+        loss = getattr(self, "loss", None)
+        if dataclasses.is_dataclass(loss):
+            weights = getattr(loss, "weights", None)
+            for name, w in (weights() if callable(weights) else {}).items():
+                if not (w >= 0 and w != float("inf")):
+                    raise ConfigError(f"loss.{name}: a weight must be finite and >= 0, got {w}")
+            check = getattr(loss, "validate", None)
+            if callable(check):
+                try:
+                    check()
+                except ValueError as e:
+                    raise ConfigError(str(e)) from e
 
 
 # --------------------------------------------------------------------------- YAML

@@ -117,6 +117,15 @@ class RunLogger:
             for k, v in values.items():
                 self._tb.add_scalar(k, float(v), step)
 
+    def event(self, step: int, **fields: Any) -> None:
+        """Append a record of non-numeric ``fields`` (e.g. ``error=...``) for ``step``."""
+        if not self.enabled:
+            return
+        assert self._file is not None
+        rec = {"step": int(step), "time": round(time.time(), 3), **fields}
+        self._file.write(json.dumps(rec, default=str) + "\n")
+        self._file.flush()
+
     def progress(self, step: int, postfix: dict[str, float] | None = None) -> None:
         """Move the bar to ``step`` and show ``postfix`` (e.g. the current losses)."""
         if self._bar is None:
@@ -134,10 +143,14 @@ class RunLogger:
         else:
             print(message, file=sys.stderr, flush=True)
 
-    def close(self) -> None:
+    def close_progress(self) -> None:
+        """Close the progress bar (training is over)."""
         if self._bar is not None:
             self._bar.close()
             self._bar = None
+
+    def close(self) -> None:
+        self.close_progress()
         if self._tb is not None:
             self._tb.close()
             self._tb = None

@@ -1,0 +1,115 @@
+"""The interface of a training objective and what all three methods share.
+
+An objective turns a batch into the two losses of a GAN iteration:
+
+- :meth:`Objective.discriminator_loss`: the generator's outputs are made under
+  ``torch.no_grad()`` (no graph is built for them) and scored by the discriminators
+  against real samples;
+- :meth:`Objective.generator_loss`: every term of the method's objective, with each
+  encoding computed once and reused by all terms that need it.
+
+Both return ``(total, {term name: float})``: the weighted sum that is optimised and the
+*unweighted* value of every active term (a term whose weight is 0 is not computed at
+all and not reported). Terms are composed with :class:`liet.losses.WeightedSum`.
+
+Value ranges (docs/dev/CONTRACTS.md): images and domain samples go through
+``model.to_network`` (or ``model.prepare_image``) before encoding; reconstruction terms
+compare ``model.from_network(output)`` with the [0, 1] input, so their weights keep the
+scale of the reference (whose L1 is measured in units of the [0, 1] range); the
+physical, albedo-alignment, VGG, smoothness and intensity terms take [0, 1] values.
+
+Batches are dicts on the training device (see :mod:`liet.train.data`): ``image``
+(B, 3, H, W), ``lidar`` and ``mask`` (B, 1, H, W), ``domain_albedo`` and ``domain_shade``
+(B, 3, H, W), all in [0, 1].
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+import torch
+from torch import Tensor, nn
+
+__all__ = ["Objective", "Terms", "random_styles"]
+
+Terms = dict[str, Tensor]
+
+
+def random_styles(like: Tensor, mean: float) -> Tensor:
+    """A style code drawn from N(``mean``, I), shaped like ``like`` (float32 on its device)."""
+    return torch.randn(like.shape, device=like.device, dtype=torch.float32) + mean
+
+
+class Objective(nn.Module):
+    """Base class of the per-method objectives.
+
+    Args:
+        weights: term name -> weight; terms with weight 0 are skipped.
+
+    Subclasses implement :meth:`discriminator_terms`, :meth:`generator_terms` and
+    :meth:`visuals`, and list their possible terms in :attr:`GENERATOR_TERMS`.
+    """
+
+    GENERATOR_TERMS: ClassVar[tuple[str, ...]] = ()
+    DISCRIMINATOR_TERMS: ClassVar[tuple[str, ...]] = ("adv",)
+
+    def __init__(self, weights: Mapping[str, float]) -> None:
+        super().__init__()
+        from liet.losses import WeightedSum
+
+        unknown = set(weights) - set(self.GENERATOR_TERMS)
+        if unknown:  # pragma: no cover - a programming error in a subclass
+            raise ValueError(f"{type(self).__name__}: weights for unknown terms {sorted(unknown)}")
+        self.weights = {k: float(v) for k, v in weights.items()}
+        self._g_sum = WeightedSum({k: w for k, w in self.weights.items() if w != 0})
+        # the discriminator's adversarial loss carries the generator's adversarial weight
+        self._d_sum = WeightedSum({"adv": self.weights.get("adv", 1.0)})
+
+    def active(self, term: str) -> bool:
+        """Whether ``term`` has a non-zero weight (and is computed)."""
+        return self.weights.get(term, 0.0) != 0.0
+
+    @property
+    def generator_term_names(self) -> tuple[str, ...]:
+        """The terms :meth:`generator_loss` reports."""
+        return tuple(t for t in self.GENERATOR_TERMS if self.active(t))
+
+    @property
+    def discriminator_term_names(self) -> tuple[str, ...]:
+        return self.DISCRIMINATOR_TERMS
+
+    # ----------------------------------------------------------------- to implement
+    def discriminator_terms(self, model: nn.Module, batch: dict[str, Any]) -> Terms:
+        """Unweighted discriminator terms (fakes made under ``torch.no_grad``)."""
+        raise NotImplementedError
+
+    def generator_terms(self, model: nn.Module, batch: dict[str, Any]) -> Terms:
+        """Unweighted generator terms, one entry per active term."""
+        raise NotImplementedError
+
+    def visuals(self, model: nn.Module, batch: dict[str, Any]) -> tuple[Terms, Terms]:
+        """``(panels, masks)`` for the PNG grids: name -> (B, C, H, W) in [0, 1]."""
+        raise NotImplementedError
+
+    # ----------------------------------------------------------------- losses
+    @staticmethod
+    def _floats(logs: dict[str, Tensor]) -> dict[str, float]:
+        if not logs:
+            return {}
+        values = torch.stack([v.detach().float().reshape(()) for v in logs.values()]).tolist()
+        return dict(zip(logs, values))
+
+    def discriminator_loss(self, model: nn.Module, batch: dict[str, Any]) -> tuple[Tensor, dict[str, float]]:
+        """``(weighted total, {term: value})`` of the discriminator step."""
+        total, logs = self._d_sum(self.discriminator_terms(model, batch))
+        return total, self._floats(logs)
+
+    def generator_loss(self, model: nn.Module, batch: dict[str, Any]) -> tuple[Tensor, dict[str, float]]:
+        """``(weighted total, {term: value})`` of the generator step."""
+        terms = self.generator_terms(model, batch)
+        missing = set(self.generator_term_names) - set(terms)
+        if missing:  # pragma: no cover - a programming error in a subclass
+            raise RuntimeError(f"{type(self).__name__} did not compute {sorted(missing)}")
+        total, logs = self._g_sum(terms)
+        return total, self._floats(logs)

@@ -1,0 +1,93 @@
+"""IID-LI's objective (Sato et al., CVPR 2023; docs/REFERENCE.md sec. 7).
+
+IID-LI is "completely shared": domain I is the RGB image together with the densified
+LiDAR intensity (4 channels, built by ``model.prepare_image(image, lidar, mask)``), so
+its image generator reconstructs both, and every USI3D term (:mod:`.usi3d`, same
+weights, smoothness on as in the original) works on that 4-channel domain. The physical
+and smoothness terms use the RGB part. Two terms are added:
+
+- ``ic`` (1): intensity consistency, masked L1 between gray(x_RI) and the LiDAR intensity
+  on the observed points (``ic_normalize``: per-image instance normalisation first);
+- ``dense`` (1): the densification module's loss. A random ``holdout`` share of the
+  observed points is hidden from the module's input and it is scored on those points
+  only (masked L1), so the task is not the identity.
+
+Decisions:
+
+- The main networks see the densification of *all* observed points, exactly as at
+  inference; the held-out densification is a second, separate pass of the small U-Net
+  (about 1 % of an iteration's compute). Both passes are trained jointly with the model:
+  the I-domain terms reach the densifier through the first pass.
+- Domain I's network input and its [0, 1] reconstruction target are built from one
+  densifier pass: ``x_I01 = cat(RGB, model.densify(lidar, mask, RGB))`` and
+  ``x_I = model.to_network(x_I01)``, which is what ``model.prepare_image`` computes
+  (a test asserts the two agree); the discriminator step calls ``prepare_image``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+from .base import Terms
+from .usi3d import USI3DLossConfig, USI3DObjective
+
+__all__ = ["IIDLILossConfig", "IIDLIObjective"]
+
+
+@dataclass
+class IIDLILossConfig(USI3DLossConfig):
+    """USI3D's weights and options plus IID-LI's LiDAR terms."""
+
+    ic: float = 1.0
+    dense: float = 1.0
+    ic_normalize: bool = False
+    holdout: float = 0.2
+
+    def weights(self) -> dict[str, float]:
+        return {k: getattr(self, k) for k in IIDLIObjective.GENERATOR_TERMS}
+
+    def validate(self) -> None:
+        if not 0.0 < self.holdout < 1.0:
+            raise ValueError(f"loss.holdout: must be in (0, 1), got {self.holdout}")
+
+
+class IIDLIObjective(USI3DObjective):
+    """USI3D's objective on the 4-channel image domain, plus ``ic`` and ``dense``."""
+
+    GENERATOR_TERMS = (*USI3DObjective.GENERATOR_TERMS, "ic", "dense")
+
+    def __init__(self, cfg: IIDLILossConfig | None = None) -> None:
+        cfg = cfg or IIDLILossConfig()
+        cfg.validate()
+        super().__init__(cfg)
+        from liet.losses import DensificationLoss, IntensityConsistencyLoss
+
+        self.ic_loss = IntensityConsistencyLoss(normalize=cfg.ic_normalize)
+        self.dense_loss = DensificationLoss()
+
+    def image_input(self, model: nn.Module, batch: dict[str, Any]) -> tuple[Tensor, Tensor, Terms]:
+        image, lidar, mask = batch["image"], batch["lidar"], batch["mask"]
+        dense = model.densify(lidar, mask, image)
+        x_I01 = torch.cat([image, dense], 1)
+        extra: Terms = {}
+        if self.active("dense"):
+            held = mask * (torch.rand_like(mask) < self.cfg.holdout).to(mask.dtype)
+            kept = mask - held
+            extra["dense"] = self.dense_loss(model.densify(lidar * kept, kept, image), lidar, held)
+        return model.to_network(x_I01), x_I01, extra
+
+    def _extra_generator_terms(self, model: nn.Module, batch: dict[str, Any], terms: Terms,
+                               albedo01: Tensor) -> None:
+        if self.active("ic"):
+            terms["ic"] = self.ic_loss(albedo01, batch["lidar"], batch["mask"])
+
+    @torch.no_grad()
+    def visuals(self, model: nn.Module, batch: dict[str, Any]) -> tuple[Terms, Terms]:
+        panels, masks = super().visuals(model, batch)
+        panels["densified"] = model.densify(batch["lidar"], batch["mask"], batch["image"])
+        panels["recon_I"] = panels["recon_I"][:, :3]
+        return panels, masks

@@ -1,0 +1,457 @@
+"""The training loop every recipe shares: setup, GAN iterations, logging, checkpoints.
+
+One iteration (REFERENCE.md sec. 3):
+
+1. discriminator step: the objective makes the generator's outputs under
+   ``torch.no_grad()`` and scores them; backward; gradients all-reduced across processes;
+   ``Adam`` step of the discriminator side;
+2. generator step: the discriminators' parameters are frozen (``requires_grad=False``, so
+   no discriminator gradient is computed), every term of the objective; backward;
+   all-reduce; ``Adam`` step of the generator side;
+3. both ``StepLR`` schedulers step.
+
+Before each backward the step's loss values (averaged over processes) are checked: a NaN
+or inf stops the run with :class:`NonFiniteLossError` naming the term and the step, and
+nothing is saved, so the last checkpoint on disk is the last good one.
+
+Run directory (rank 0 writes it): ``config.yaml`` (the config as run), ``log.jsonl``
+(:mod:`liet.train.logging`), ``images/step_XXXXXXX.png`` (:mod:`liet.train.visuals`),
+``checkpoints/model.safetensors`` and ``checkpoints/resume.pt``
+(:mod:`liet.train.checkpoint`), ``tensorboard/`` when enabled.
+
+Exact resume: data order and augmentation are functions of (seed, step)
+(:mod:`liet.train.data`), the RNG states of every process are saved and restored, and
+periodic images and evaluations run under ``torch.random.fork_rng`` so they never move
+the training RNG. With ``deterministic=true`` (and on CPU in any case) a run killed at
+any moment and resumed logs the same losses as an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import time
+from collections.abc import Callable, Iterator
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import Tensor
+
+from .checkpoint import (
+    CHECKPOINT_DIR,
+    MODEL_FILE,
+    RESUME_FILE,
+    capture_rng_state,
+    load_resume_state,
+    resolve_resume,
+    restore_rng_state,
+    run_dir_of_resume,
+    save_model_atomic,
+    save_resume_state,
+)
+from .config import TrainConfig, config_to_dict, dump_config
+from .data import build_train_loader, derive_seed, resolve_data_roots
+from .distributed import (
+    DistEnv,
+    all_reduce_gradients,
+    all_reduce_mean,
+    barrier,
+    broadcast_module,
+    broadcast_object,
+    destroy_distributed,
+    gather_objects,
+    init_distributed,
+    parameter_checksum,
+)
+from .logging import LOG_FILE, RunLogger, truncate_log
+from .objectives.base import Objective
+from .visuals import save_grid
+
+__all__ = ["GANTrainer", "NonFiniteLossError", "seed_everything"]
+
+
+class NonFiniteLossError(FloatingPointError):
+    """A loss term became NaN or inf; the run stops before the step is applied."""
+
+    def __init__(self, term: str, step: int, value: float, checkpoint: Path | None) -> None:
+        self.term, self.step, self.value = term, step, value
+        kept = f"the last good checkpoint is {checkpoint}" if checkpoint else "no checkpoint was saved yet"
+        super().__init__(f"non-finite loss term {term!r} = {value} at step {step}; "
+                         f"training stopped ({kept})")
+
+
+def seed_everything(seed: int) -> None:
+    """Seed python, numpy and torch (all devices)."""
+    import random
+
+    import numpy as np
+
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+
+
+def _to_device(batch: dict[str, Any], device: torch.device, channels_last: bool) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in batch.items():
+        if isinstance(v, Tensor) and v.is_floating_point():
+            v = v.to(device, non_blocking=True)
+            if channels_last and v.ndim == 4:
+                v = v.contiguous(memory_format=torch.channels_last)
+        out[k] = v
+    return out
+
+
+class GANTrainer:
+    """Trains one zoo model with one objective under a :class:`TrainConfig`.
+
+    Args:
+        cfg: the recipe's config (a :class:`TrainConfig` with a ``loss`` section).
+        recipe: the recipe's name (run directory prefix, checked on resume).
+        model_name: the registered model to build with ``liet.create_model``.
+        make_objective: builds the objective from ``cfg.loss``.
+
+    Use :meth:`setup`, then :meth:`train`; :meth:`cleanup` at the end (also on errors).
+    """
+
+    def __init__(self, cfg: TrainConfig, recipe: str, model_name: str,
+                 make_objective: Callable[[Any], Objective]) -> None:
+        self.cfg = cfg
+        self.recipe = recipe
+        self.model_name = model_name
+        self.make_objective = make_objective
+        self.env = DistEnv()
+        self.step = 0
+        self.run_dir: Path | None = None
+        self.logger: RunLogger | None = None
+        self.last_checkpoint: Path | None = None
+        self._batch: dict[str, Any] | None = None
+        self._last_eval: tuple[int, dict[str, Any]] | None = None
+
+    # ================================================================ setup
+    def setup(self) -> None:
+        """Process group, run directory, model, objective, optimisers, resume, data, logs."""
+        cfg = self.cfg
+        if cfg.threads > 0:
+            torch.set_num_threads(cfg.threads)
+        self.env = env = init_distributed(cfg.device)
+        if cfg.deterministic:
+            torch.use_deterministic_algorithms(True, warn_only=True)
+            torch.backends.cudnn.benchmark = False
+            if env.device.type == "cuda":
+                os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
+        resume_file = self._resolve_resume() if env.is_main else None
+        resume_file = broadcast_object(env, resume_file)
+        run_dir = self._make_run_dir(resume_file) if env.is_main else None
+        self.run_dir = Path(str(broadcast_object(env, run_dir)))
+
+        # same initial weights on every rank (and broadcast from rank 0 to be sure)
+        seed_everything(cfg.seed)
+        import liet
+
+        model = liet.create_model(self.model_name, **cfg.model)
+        model.to(env.device)
+        if cfg.channels_last:
+            model.to(memory_format=torch.channels_last)
+        broadcast_module(env, model)
+        self.model = model
+        self.objective = self.make_objective(cfg.loss).to(env.device)  # type: ignore[attr-defined]
+        self.g_params = [p for p in model.generator_parameters() if p.requires_grad]
+        self.d_params = [p for p in model.discriminator_parameters() if p.requires_grad]
+        o = cfg.optim
+        adam = {"lr": o.lr, "betas": (o.beta1, o.beta2), "weight_decay": o.weight_decay}
+        self.opt_g = torch.optim.Adam(self.g_params, **adam)
+        self.opt_d = torch.optim.Adam(self.d_params, **adam)
+        self.sched_g = torch.optim.lr_scheduler.StepLR(self.opt_g, o.lr_step, o.lr_gamma)
+        self.sched_d = torch.optim.lr_scheduler.StepLR(self.opt_d, o.lr_step, o.lr_gamma)
+
+        if resume_file is not None:
+            self._load_resume(Path(str(resume_file)))
+        else:
+            seed_everything(derive_seed(cfg.seed, "train", env.rank))
+        self.loader, self.sampler, _ = build_train_loader(cfg.data, env, cfg.seed, self.step,
+                                                          cfg.iters)
+        if env.is_main:
+            header = (f"liet {self.recipe} run: the config as run ({datetime.now():%Y-%m-%d %H:%M:%S})\n"
+                      f"rerun: python recipes/{self.recipe}.py --config {self.run_dir / 'config.yaml'}")
+            dump_config(cfg, self.run_dir / "config.yaml", header)
+            if self.step:
+                truncate_log(self.run_dir / LOG_FILE, self.step)
+        self.logger = RunLogger(self.run_dir, env.is_main, cfg.iters, self.step,
+                                tensorboard=cfg.tensorboard, progress=cfg.progress)
+        if env.is_main:
+            n_g = sum(p.numel() for p in self.g_params)
+            n_d = sum(p.numel() for p in self.d_params)
+            what = f"resumed at step {self.step}" if self.step else "new run"
+            self.logger.write(
+                f"[{self.recipe}] {what} in {self.run_dir} | {self.model_name}: {n_g:,} generator + "
+                f"{n_d:,} discriminator parameters | {env.world_size} process(es) on {env.device} | "
+                f"terms: {', '.join(self.objective.generator_term_names)}")
+        barrier(env)
+
+    def _resolve_resume(self) -> Path | None:
+        cfg = self.cfg
+        if cfg.resume == "auto" and cfg.run_dir is not None:
+            path = Path(cfg.run_dir) / CHECKPOINT_DIR / RESUME_FILE
+            return path if path.is_file() else None
+        return resolve_resume(cfg.resume, cfg.out_dir, prefix=f"{self.recipe}-")
+
+    def _make_run_dir(self, resume_file: Path | None) -> Path:
+        cfg = self.cfg
+        if cfg.run_dir is not None:
+            run_dir = Path(cfg.run_dir).expanduser()
+            if resume_file is None and (run_dir / CHECKPOINT_DIR / RESUME_FILE).exists():
+                raise FileExistsError(
+                    f"run_dir={run_dir} already holds a checkpoint: continue it with resume=auto "
+                    "(or resume=<dir>), or choose another run_dir")
+        elif resume_file is not None:
+            run_dir = run_dir_of_resume(Path(resume_file))
+        else:
+            base = Path(cfg.out_dir).expanduser() / f"{self.recipe}-{datetime.now():%Y%m%d-%H%M%S}"
+            run_dir, n = base, 1
+            while run_dir.exists():
+                run_dir = base.with_name(f"{base.name}-{n}")
+                n += 1
+        run_dir.mkdir(parents=True, exist_ok=True)
+        return run_dir.resolve()
+
+    def _load_resume(self, path: Path) -> None:
+        state = load_resume_state(path)
+        if state.get("recipe") != self.recipe:
+            raise RuntimeError(f"{path} was written by recipe {state.get('recipe')!r}, "
+                               f"not {self.recipe!r}")
+        if state.get("model_config") != self.model.config:
+            raise RuntimeError(
+                f"{path}: the checkpoint's model config {state.get('model_config')} differs from "
+                f"this run's {self.model.config}; resume with the same model.* settings")
+        self.model.load_state_dict(state["model"])
+        self.opt_g.load_state_dict(state["optim_g"])
+        self.opt_d.load_state_dict(state["optim_d"])
+        self.sched_g.load_state_dict(state["sched_g"])
+        self.sched_d.load_state_dict(state["sched_d"])
+        self.step = int(state["step"])
+        rng = state.get("rng") or []
+        if len(rng) == self.env.world_size:
+            restore_rng_state(rng[self.env.rank])
+        else:  # a different number of processes: continue reproducibly, if not identically
+            seed_everything(derive_seed(self.cfg.seed, "train", self.env.rank, self.step))
+        self.last_checkpoint = path
+
+    # ================================================================ the loop
+    def _autocast(self) -> contextlib.AbstractContextManager:
+        if self.cfg.precision == "bf16":
+            return torch.autocast(device_type=self.env.device.type, dtype=torch.bfloat16)
+        return contextlib.nullcontext()
+
+    @contextlib.contextmanager
+    def _side_rng(self) -> Iterator[None]:
+        """Run something (images, evaluation) without moving the training RNG."""
+        devices = [self.env.device] if self.env.device.type == "cuda" else []
+        with torch.random.fork_rng(devices=devices):
+            yield
+
+    def _checked(self, side: str, total: Tensor, logs: dict[str, float]) -> dict[str, float]:
+        """Average ``logs`` (+ total) over processes and stop on a non-finite value."""
+        values = {f"{side}/{k}": v for k, v in logs.items()}
+        values[f"{side}/total"] = float(total.detach())
+        if self.env.distributed:
+            t = all_reduce_mean(self.env, torch.tensor(list(values.values()), dtype=torch.float64,
+                                                       device=self.env.device))
+            values = dict(zip(values, t.tolist()))
+        for name, v in values.items():
+            if not math.isfinite(v):
+                err = NonFiniteLossError(name, self.step + 1, v, self.last_checkpoint)
+                if self.logger is not None:
+                    self.logger.event(self.step + 1, error=str(err), term=name)
+                    self.logger.write(f"[{self.recipe}] {err}")
+                raise err
+        return values
+
+    def train_step(self, batch: dict[str, Any]) -> dict[str, float]:
+        """One discriminator step and one generator step on ``batch``; returns the log values."""
+        model, obj = self.model, self.objective
+        model.train()
+        # -- discriminator
+        for p in self.d_params:
+            p.requires_grad_(True)
+        self.opt_d.zero_grad(set_to_none=True)
+        with self._autocast():
+            d_total, d_logs = obj.discriminator_loss(model, batch)
+        values = self._checked("d", d_total, d_logs)
+        d_total.backward()
+        all_reduce_gradients(self.env, self.d_params)
+        self.opt_d.step()
+        # -- generator (discriminators frozen)
+        for p in self.d_params:
+            p.requires_grad_(False)
+        try:
+            self.opt_g.zero_grad(set_to_none=True)
+            with self._autocast():
+                g_total, g_logs = obj.generator_loss(model, batch)
+            values.update(self._checked("g", g_total, g_logs))
+            g_total.backward()
+            all_reduce_gradients(self.env, self.g_params)
+            self.opt_g.step()
+        finally:
+            for p in self.d_params:
+                p.requires_grad_(True)
+        values["lr/g"] = self.sched_g.get_last_lr()[0]
+        values["lr/d"] = self.sched_d.get_last_lr()[0]
+        self.sched_g.step()
+        self.sched_d.step()
+        return values
+
+    def _due(self, every: int, last: bool = False) -> bool:
+        return (every > 0 and self.step % every == 0) or last
+
+    def _out_of_time(self, started: float) -> bool:
+        """Whether ``max_train_minutes`` have passed (on any rank: all ranks agree)."""
+        limit = self.cfg.max_train_minutes
+        if limit is None:
+            return False
+        late = float(time.perf_counter() - started > 60.0 * limit)
+        if self.env.distributed:
+            late = float(all_reduce_mean(self.env, torch.tensor([late], device=self.env.device)))
+        return late > 0
+
+    def train(self) -> None:
+        """Run the iterations from the current step to ``cfg.iters`` (or the time limit).
+
+        Every ``save_every`` / ``log_every`` / ``image_every`` / ``eval_every`` iterations,
+        and at the last one, it checkpoints / logs / writes a PNG grid / evaluates.
+        """
+        cfg, env = self.cfg, self.env
+        assert self.logger is not None, "call setup() first"
+        t0, n0 = time.perf_counter(), self.step
+        for batch in self.loader:
+            if self.step >= cfg.iters:
+                break
+            batch = _to_device(batch, env.device, cfg.channels_last)
+            self._batch = batch
+            values = self.train_step(batch)
+            self.step += 1
+            stop = self._out_of_time(t0)
+            last = self.step == cfg.iters or stop
+            # everything a step writes comes before its checkpoint: a run killed before the
+            # checkpoint redoes the whole step, one killed after it has all of it
+            if self._due(cfg.log_every, last):
+                values["time/it_s"] = (time.perf_counter() - t0) / max(1, self.step - n0)
+                self.logger.log(self.step, values)
+            self.logger.progress(self.step, {"g": values["g/total"], "d": values["d/total"]})
+            if env.is_main and cfg.image_every > 0 and self._due(cfg.image_every, last):
+                self.save_images(batch)
+            if cfg.eval_every > 0 and self._due(cfg.eval_every, last):
+                self.evaluate()
+            if self._due(cfg.save_every, last):
+                self.save_checkpoint()
+            self.after_step(self.step)
+            if stop:
+                self.logger.write(f"[{self.recipe}] max_train_minutes={cfg.max_train_minutes} "
+                                  f"reached: stopped at step {self.step} of {cfg.iters} (resume "
+                                  "with resume=auto to continue)")
+                break
+        self.logger.close_progress()
+
+    def after_step(self, step: int) -> None:
+        """Called after every completed iteration (a hook for subclasses and tests)."""
+
+    # ================================================================ outputs
+    def save_images(self, batch: dict[str, Any] | None = None) -> Path | None:
+        """Write the PNG grid of ``batch`` (default: the last one) to ``images/``."""
+        batch = batch if batch is not None else self._batch
+        if batch is None or self.run_dir is None:
+            return None
+        was_training = self.model.training
+        self.model.eval()
+        try:
+            with self._side_rng(), torch.no_grad():
+                panels, masks = self.objective.visuals(self.model, batch)
+            return save_grid(self.run_dir / "images" / f"step_{self.step:07d}.png", panels, masks)
+        finally:
+            self.model.train(was_training)
+
+    def evaluate(self, split: str | None = None, log: bool = True) -> dict[str, Any] | None:
+        """Score the model on the test split with ``liet.eval`` (rank 0); log ``eval/*``.
+
+        The result of the current step is cached: a second call returns it.
+        """
+        result: dict[str, Any] | None = None
+        if self.env.is_main and split is None and self._last_eval and self._last_eval[0] == self.step:
+            result = self._last_eval[1]
+        elif self.env.is_main:
+            try:
+                from liet.eval import evaluate_model
+            except ImportError:  # pragma: no cover - liet.eval is part of the package
+                evaluate_model = None
+            if evaluate_model is not None:
+                root, _ = resolve_data_roots(self.cfg.data)
+                with self._side_rng():
+                    result = evaluate_model(self.model, root, split or self.cfg.data.test_split,
+                                            device=self.env.device)
+                if log and self.logger is not None:
+                    figures = {f"eval/{k}": float(v) for k, v in result.items()
+                               if isinstance(v, (int, float)) and not isinstance(v, bool)}
+                    self.logger.log(self.step, figures)
+                    whdr = {k: v for k, v in result.items() if k.split("/")[-1] == "whdr"}
+                    if whdr:
+                        self.logger.write(f"[{self.recipe}] step {self.step}: test " + ", ".join(
+                            f"{k} {v:.4f}" for k, v in whdr.items()))
+                if split is None:
+                    self._last_eval = (self.step, result)
+        barrier(self.env)
+        return result
+
+    def save_checkpoint(self) -> Path | None:
+        """Write ``model.safetensors`` and ``resume.pt`` (rank 0; every rank must call it)."""
+        assert self.run_dir is not None
+        rng = gather_objects(self.env, capture_rng_state())
+        path: Path | None = None
+        if self.env.is_main:
+            ckpt = self.run_dir / CHECKPOINT_DIR
+            save_model_atomic(self.model, ckpt / MODEL_FILE)
+            epoch, position = self.sampler.position(self.step)
+            state = {
+                "recipe": self.recipe,
+                "step": self.step,
+                "epoch": epoch,
+                "position": position,
+                "world_size": self.env.world_size,
+                "model_config": self.model.config,
+                "model": {k: v.detach().cpu() for k, v in self.model.state_dict().items()},
+                "optim_g": self.opt_g.state_dict(),
+                "optim_d": self.opt_d.state_dict(),
+                "sched_g": self.sched_g.state_dict(),
+                "sched_d": self.sched_d.state_dict(),
+                "rng": rng,
+                "config": config_to_dict(self.cfg),
+            }
+            path = ckpt / RESUME_FILE
+            save_resume_state(path, state)
+            self.last_checkpoint = path
+        barrier(self.env)
+        return path
+
+    @property
+    def model_file(self) -> Path:
+        """Where the latest weights are (``checkpoints/model.safetensors``)."""
+        assert self.run_dir is not None
+        return self.run_dir / CHECKPOINT_DIR / MODEL_FILE
+
+    def check_sync(self) -> list[str]:
+        """Each rank writes its parameter checksum; rank 0 raises if they differ."""
+        assert self.run_dir is not None
+        mine = parameter_checksum(self.model)
+        (self.run_dir / f"param_checksum.rank{self.env.rank}.txt").write_text(mine + "\n")
+        sums = [str(s) for s in gather_objects(self.env, mine)]
+        if len(set(sums)) != 1:
+            raise RuntimeError(f"parameters differ across ranks: {sums}")
+        return sums
+
+    def cleanup(self) -> None:
+        """Close the logs and leave the process group."""
+        if self.logger is not None:
+            self.logger.close()
+        destroy_distributed()

@@ -1,0 +1,66 @@
+# Launch: python recipes/liet.py --config recipes/configs/liet_quick.yaml
+# Demo (make demo): python recipes/liet.py --config recipes/configs/liet_quick.yaml --demo
+# CPU-sized preset of liet.yaml: small networks, 64 x 64 crops, 500 iterations (at most 7
+# minutes) on the embedded synthetic dataset; every other key as in the paper's preset.
+# The VGG term is off (loss.vgg=0): no pretrained VGG-19 can be downloaded here; give
+# loss.vgg=1 loss.vgg_pretrained=true loss.vgg_weights=<file> to turn it on.
+
+iters: 500                    # training iterations, each one discriminator + one generator step (paper: 1,000,000)
+max_train_minutes: 7.0        # stop early (saving, logging, evaluating) after this much training time; null: no limit
+seed: 0                       # seeds init, data order, crops/flips and style noise: same seed, same run
+device: auto                  # auto (CUDA if available) | cpu | cuda | cuda:N; under torchrun: cuda:LOCAL_RANK
+precision: fp32               # fp32 | bf16 (torch.autocast of the forward passes; weights stay fp32)
+channels_last: false          # channels-last memory format for weights and activations
+deterministic: false          # torch.use_deterministic_algorithms (bit-exact GPU reruns; slower)
+threads: 0                    # CPU threads for torch (0: torch's default)
+out_dir: runs                 # runs are written to <out_dir>/<recipe>-<timestamp>/
+run_dir: null                 # write the run exactly here instead (null: a new folder under out_dir)
+resume: null                  # null: new run | auto: newest run in out_dir (or run_dir) | a run dir or resume.pt
+log_every: 10                 # iterations between log.jsonl records of every loss term and the LRs
+image_every: 100              # iterations between PNG grids in images/ (input, albedo, shade, LiDAR, recon.); 0: never
+eval_every: 0                 # iterations between test-split evaluations (logged as eval/*); 0: never
+save_every: 100               # iterations between checkpoints (model.safetensors + resume.pt); the last always saves
+tensorboard: false            # also write TensorBoard events to tensorboard/ (pip install 'liet[tensorboard]')
+progress: true                # tqdm progress bar with the current losses (rank 0)
+check_sync: false             # at the end, check that every process holds identical parameters (debug)
+model:                        # keyword overrides for liet.create_model; {}: the paper's networks (dim 64, style_dim 32)
+  dim: 16                     # width of the first encoder convolution (paper: 64)
+  style_dim: 8                # length of a style code (paper: 32)
+  mlp_dim: 64                 # hidden width of the AdaIN MLP and style mappings (paper: 256)
+  n_layer: 3                  # linear layers of the style mappings (paper: 5)
+  dis_dim: 16                 # width of the discriminators' first convolution (paper: 64)
+data:                         # training data
+  root: null                  # paired image + LiDAR dataset (docs/DATA.md layout); null: the embedded synthetic set
+  domains: null               # unpaired samples: a folder with albedo/ and shade/, or FSVG's; null: <root>/domains
+  train_split: train          # training names: <root>/splits/<train_split>.txt (absent: every image)
+  test_split: test            # evaluation names: <root>/splits/<test_split>.txt
+  crop: 64                    # side of the random square crops (multiple of 4; >= 64 for 3-scale discriminators)
+  flip: true                  # random horizontal flips
+  batch_size: 1               # samples per iteration and process (paper: 1)
+  num_workers: 0              # DataLoader worker processes per training process
+optim:                        # Adam for both sides (generator, discriminator); StepLR
+  lr: 0.0001                  # learning rate of both Adam optimisers
+  beta1: 0.5                  # Adam beta1
+  beta2: 0.999                # Adam beta2
+  weight_decay: 0.0001        # Adam's L2 weight decay (torch.optim.Adam, not AdamW)
+  lr_step: 100000             # StepLR: multiply the learning rates by lr_gamma every lr_step iterations
+  lr_gamma: 0.5               # StepLR factor
+loss:                         # term weights by term name (0 removes a term) and switches
+  adv: 1.0                    # lambda_adv, eq. 4: D_R(x_RI, x_RL), D_S(x_SI, x_SL), D_L(x_LI), D_I(x_IL)
+  img: 100.0                  # lambda_img, eq. 1: within-domain reconstruction of I, L, R, S
+  sty: 10.0                   # lambda_sty, eq. 2: style reconstruction of the six translations
+  cnt: 1.0                    # lambda_cnt, eq. 3: content reconstruction of the six translations
+  kld: 1.0                    # lambda_KLD, eq. 6: softmaxed p_RI, p_SI vs the domain samples' p_R, p_S
+  vgg: 0.0                    # lambda_VGG, eq. 5: VGG-19 features of x_RI vs x_I
+  phy: 10.0                   # lambda_phy, eq. 7: |x_I - x_RI * x_SI|
+  aa: 100.0                   # lambda_AA, eq. 8: albedo alignment of x_RI to stop-grad x_RL (0: Table 4 w/o L_AA)
+  smooth: 0.0                 # albedo smoothness (Table 3 '**' variant: 1; the paper's LIET: 0)
+  ilc: true                   # image-LiDAR conversion paths x_LI, x_IL and their terms (false: Table 4 w/o ILC)
+  instance_norm: true         # instance normalisation in L_AA (false: Table 4 w/o IN)
+  grayscale: true             # gray scale in L_AA (false: Table 4 w/o gray scale)
+  aa_masked_statistics: false # L_AA statistics over LiDAR pixels only (false: over the masked map, eq. 8)
+  mask_lidar: true            # L-domain terms only on observed LiDAR pixels (docs/DATA.md); false: eq. 1 literally
+  gan_mode: lsgan             # lsgan (the reference's) | nsgan (eq. 4's log-likelihood form)
+  kld_mode: l1_log            # l1_log (eq. 6 as written) | kl (true KL divergence)
+  vgg_pretrained: false       # ImageNet VGG-19 weights from vgg_weights (false: random VGG, tests only)
+  vgg_weights: null           # VGG-19 weights file (torchvision vgg19-dcbb9e9d.pth or timm safetensors); null: $LIET_VGG19_WEIGHTS

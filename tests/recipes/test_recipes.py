@@ -1,0 +1,197 @@
+"""End-to-end runs of the three recipes at tiny sizes on a tiny synthetic dataset."""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+
+import pytest
+import torch
+
+import liet
+from liet.data import PairedDataset
+from liet.train import NonFiniteLossError
+from liet.train.logging import read_log
+from liet.train.objectives import VGGWeightsError
+from tests.train._helpers import CONFIGS, RECIPES, REPO, load_recipe, tiny_overrides
+
+TERMS = {
+    "usi3d": ("adv", "img", "sty", "cnt", "cyc", "phy", "kld", "smooth"),
+    "iid_li": ("adv", "img", "sty", "cnt", "cyc", "phy", "kld", "smooth", "ic", "dense"),
+    "liet": ("adv", "img", "sty", "cnt", "kld", "vgg", "phy", "aa"),
+}
+EXTRA = {"liet": {"loss.vgg_pretrained": False}}  # a random VGG: no weights can be downloaded
+
+
+def run(name, data, run_dir, iters=2, **extra):
+    over = tiny_overrides(data, run_dir, iters, **{**EXTRA.get(name, {}), **extra})
+    return load_recipe(name).main(over)
+
+
+def losses(records):
+    """The loss records by step, without timings."""
+    return {r["step"]: {k: v for k, v in r.items() if k.startswith(("g/", "d/", "lr/"))}
+            for r in records if "g/total" in r}
+
+
+@pytest.mark.parametrize("name", ["usi3d", "iid_li", "liet"])
+def test_smoke(name, tiny_data, tmp_path):
+    run_dir = tmp_path / "run"
+    assert run(name, tiny_data, run_dir, iters=2, image_every=2) == 0
+    records = read_log(run_dir / "log.jsonl")
+    assert [r["step"] for r in records] == [1, 2]
+    for r in records:
+        for key in [*(f"g/{t}" for t in TERMS[name]), "g/total", "d/adv", "d/total", "lr/g", "lr/d"]:
+            assert key in r and math.isfinite(r[key]), key
+    assert (run_dir / "config.yaml").is_file() and (run_dir / "images/step_0000002.png").is_file()
+    model = liet.load_model(run_dir / "checkpoints/model.safetensors")
+    assert model.config["name"] == name and model.config["dim"] == 8
+    item = PairedDataset(tiny_data, "test")[0]
+    albedo, shade = model.decompose(item["image"][None], item["lidar"][None], item["mask"][None])
+    assert albedo.shape == shade.shape == (1, 3, 64, 80)
+    assert torch.isfinite(albedo).all() and 0 <= albedo.min() and albedo.max() <= 1
+
+
+class Killed(Exception):
+    pass
+
+
+@pytest.mark.parametrize("name", ["usi3d", "liet"])
+def test_exact_resume(name, tiny_data, tmp_path, monkeypatch):
+    from liet.train.trainer import GANTrainer
+
+    ref_dir, cut_dir = tmp_path / "ref", tmp_path / "cut"
+    assert run(name, tiny_data, ref_dir, iters=4, save_every=2) == 0
+
+    def kill_after_3(self, step):
+        if step == 3:
+            raise Killed  # dies after step 3 was logged, one step past the checkpoint
+    monkeypatch.setattr(GANTrainer, "after_step", kill_after_3)
+    with pytest.raises(Killed):
+        run(name, tiny_data, cut_dir, iters=4, save_every=2)
+    assert [r["step"] for r in read_log(cut_dir / "log.jsonl")] == [1, 2, 3]
+    monkeypatch.undo()
+    assert run(name, tiny_data, cut_dir, iters=4, save_every=2, resume="auto") == 0
+
+    ref, cut = losses(read_log(ref_dir / "log.jsonl")), losses(read_log(cut_dir / "log.jsonl"))
+    assert sorted(cut) == [1, 2, 3, 4]
+    for step in ref:
+        assert ref[step].keys() == cut[step].keys()
+        for key, v in ref[step].items():
+            assert cut[step][key] == pytest.approx(v, rel=1e-6, abs=1e-9), (step, key)
+    a = liet.load_model(ref_dir / "checkpoints/model.safetensors").state_dict()
+    b = liet.load_model(cut_dir / "checkpoints/model.safetensors").state_dict()
+    assert all(torch.allclose(a[k], b[k], atol=1e-6) for k in a)
+
+
+def test_nan_stops_naming_the_term_and_keeps_the_checkpoint(tiny_data, tmp_path, monkeypatch):
+    from liet.losses import PhysicalLoss
+
+    original = PhysicalLoss.forward
+    calls = {"n": 0}
+
+    def poisoned(self, image, albedo, shade):
+        calls["n"] += 1
+        out = original(self, image, albedo, shade)
+        return out * float("nan") if calls["n"] > 2 else out  # USI3D: 2 calls per step
+
+    monkeypatch.setattr(PhysicalLoss, "forward", poisoned)
+    run_dir = tmp_path / "run"
+    with pytest.raises(NonFiniteLossError, match=r"'g/phy' = nan at step 2") as e:
+        run("usi3d", tiny_data, run_dir, iters=3, save_every=1)
+    assert e.value.term == "g/phy" and e.value.step == 2
+    state = torch.load(run_dir / "checkpoints/resume.pt", weights_only=True)
+    assert state["step"] == 1  # the last good checkpoint is kept
+    assert read_log(run_dir / "log.jsonl")[-1]["term"] == "g/phy"
+
+
+def test_full_liet_preset_fails_early_without_vgg_weights(tmp_path, monkeypatch):
+    monkeypatch.delenv("LIET_VGG19_WEIGHTS", raising=False)
+    run_dir = tmp_path / "run"
+    with pytest.raises(VGGWeightsError, match="loss.vgg_weights"):
+        load_recipe("liet").main(["--config", str(CONFIGS / "liet.yaml"), f"run_dir={run_dir}"])
+    assert not run_dir.exists()
+
+
+def test_resume_auto_continues_the_newest_run(tiny_data, tmp_path):
+    out = tmp_path / "runs"
+    common = {"out_dir": str(out)}
+    assert run("usi3d", tiny_data, None, iters=1, **common) == 0
+    (first,) = list(out.iterdir())
+    assert run("iid_li", tiny_data, None, iters=1, **common) == 0  # another recipe's run
+    assert run("usi3d", tiny_data, None, iters=2, resume="auto", **common) == 0
+    assert len(list(out.iterdir())) == 2 and first.name.startswith("usi3d-")
+    assert [r["step"] for r in read_log(first / "log.jsonl")] == [1, 2]
+
+
+def test_demo(tiny_data, tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    over = tiny_overrides(tiny_data, run_dir, 1, **EXTRA["liet"])
+    assert load_recipe("liet").main([*over, "--demo"]) == 0
+    out = capsys.readouterr().out
+    assert "liet" in out and "retinex" in out and "baseline_s" in out and "whdr" in out
+    names = PairedDataset(tiny_data, "test").names
+    for n in names:
+        for part in ("input", "albedo", "shade"):
+            assert (run_dir / "decompositions" / f"{n}_{part}.png").is_file()
+    assert (run_dir / "demo/results.json").is_file()
+    evals = [r for r in read_log(run_dir / "log.jsonl") if any(k.startswith("eval/") for k in r)]
+    assert len(evals) == 1 and math.isfinite(evals[0]["eval/all/whdr"])
+
+
+def _env():
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("RANK", "WORLD_SIZE",
+                                                                    "LOCAL_RANK", "MASTER_"))}
+    env["OMP_NUM_THREADS"] = "1"
+    return env
+
+
+def test_torchrun_two_processes_stay_in_sync(tiny_data, tmp_path):
+    run_dir = tmp_path / "run"
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2",
+           str(RECIPES / "liet.py"),
+           *tiny_overrides(tiny_data, run_dir, 2, check_sync=True, **EXTRA["liet"])]
+    proc = subprocess.run(cmd, cwd=tmp_path, env=_env(), capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    sums = [(run_dir / f"param_checksum.rank{r}.txt").read_text().strip() for r in (0, 1)]
+    assert sums[0] == sums[1] and len(sums[0]) == 64
+    records = read_log(run_dir / "log.jsonl")  # rank 0 alone logs
+    assert [r["step"] for r in records] == [1, 2]
+    model = liet.load_model(run_dir / "checkpoints/model.safetensors")
+    from liet.train.distributed import parameter_checksum
+
+    assert parameter_checksum(model) == sums[0]
+    state = torch.load(run_dir / "checkpoints/resume.pt", weights_only=True)
+    assert state["world_size"] == 2 and len(state["rng"]) == 2
+
+
+def test_recipes_run_from_any_directory(tmp_path):
+    for name in ("liet", "usi3d", "iid_li"):
+        proc = subprocess.run([sys.executable, str(RECIPES / f"{name}.py"), "--help"],
+                              cwd=tmp_path, env=_env(), capture_output=True, text=True,
+                              timeout=120)
+        assert proc.returncode == 0, proc.stderr
+        assert f"recipes/{name}.py" in proc.stdout and "--demo" in proc.stdout
+    assert REPO.is_dir()
+
+
+def test_tensorboard_is_optional(tiny_data, tmp_path):
+    try:
+        import tensorboard  # noqa: F401
+    except ImportError:
+        with pytest.raises(RuntimeError, match="pip install 'liet\\[tensorboard\\]'"):
+            run("usi3d", tiny_data, tmp_path / "run", iters=1, tensorboard=True)
+    else:
+        assert run("usi3d", tiny_data, tmp_path / "run", iters=1, tensorboard=True) == 0
+        assert (tmp_path / "run" / "tensorboard").is_dir()
+
+
+def test_time_limit_stops_and_saves(tiny_data, tmp_path):
+    run_dir = tmp_path / "run"
+    assert run("usi3d", tiny_data, run_dir, iters=50, save_every=0,
+               max_train_minutes=1e-6) == 0
+    assert [r["step"] for r in read_log(run_dir / "log.jsonl")] == [1]
+    assert torch.load(run_dir / "checkpoints/resume.pt", weights_only=True)["step"] == 1

@@ -1,0 +1,57 @@
+"""Shared by tests/train and tests/recipes: a tiny dataset, tiny models, recipe loading."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+from types import ModuleType
+
+REPO = Path(__file__).resolve().parents[2]
+RECIPES = REPO / "recipes"
+CONFIGS = RECIPES / "configs"
+
+#: create_model overrides for fast tests (style codes need >= 2 channels for the KL term).
+TINY_MODEL = {"dim": 8, "style_dim": 4, "mlp_dim": 16, "n_layer": 3, "n_res": 1,
+              "dis_dim": 8, "densifier_width": 8}
+
+_DATASET: Path | None = None
+
+
+def tiny_dataset(tmp_path_factory) -> Path:
+    """A tiny synthetic dataset (4 train, 2 test scenes of 64 x 80), generated once per session."""
+    global _DATASET
+    if _DATASET is None:
+        from liet.data import ensure_synthetic_dataset
+
+        root = tmp_path_factory.mktemp("tiny_synthetic") / "data"
+        _DATASET = ensure_synthetic_dataset(root, n_train=4, n_test=2, n_domain=4, height=64,
+                                            width=80, progress=False)
+    return _DATASET
+
+
+def tiny_overrides(data_root: Path, run_dir: Path | None, iters: int = 2, **extra: object) -> list[str]:
+    """Command-line overrides of a tiny CPU run."""
+    over = {
+        "iters": iters, "device": "cpu", "threads": 1, "progress": False, "log_every": 1,
+        "image_every": 0, "eval_every": 0, "save_every": iters,
+        "run_dir": None if run_dir is None else str(run_dir),
+        "data.root": str(data_root), "data.crop": 64,
+        **{f"model.{k}": v for k, v in TINY_MODEL.items()},
+        **extra,
+    }
+    return [f"{k}={'null' if v is None else str(v).lower() if isinstance(v, bool) else v}"
+            for k, v in over.items()]
+
+
+def load_recipe(name: str) -> ModuleType:
+    """Import ``recipes/<name>.py`` (as ``liet_recipe_<name>``: ``liet`` is the package)."""
+    mod_name = f"liet_recipe_{name}"
+    if mod_name in sys.modules:
+        return sys.modules[mod_name]
+    spec = importlib.util.spec_from_file_location(mod_name, RECIPES / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[mod_name] = module
+    spec.loader.exec_module(module)
+    return module

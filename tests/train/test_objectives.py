@@ -1,0 +1,182 @@
+"""The three objectives on tiny models: terms, graphs, switches, encodings computed once."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+import liet
+from liet.train.objectives import (
+    IIDLILossConfig,
+    IIDLIObjective,
+    LIETLossConfig,
+    LIETObjective,
+    USI3DLossConfig,
+    USI3DObjective,
+    VGGWeightsError,
+    check_vgg_weights,
+)
+from tests.train._helpers import TINY_MODEL
+
+
+def batch(b: int = 2, size: int = 64) -> dict[str, torch.Tensor]:
+    g = torch.Generator().manual_seed(0)
+    mask = (torch.rand(b, 1, size, size, generator=g) < 0.3).float()
+    return {
+        "image": torch.rand(b, 3, size, size, generator=g),
+        "lidar": torch.rand(b, 1, size, size, generator=g) * mask,
+        "mask": mask,
+        "domain_albedo": torch.rand(b, 3, size, size, generator=g),
+        "domain_shade": torch.rand(b, 3, size, size, generator=g),
+    }
+
+
+def make(name: str, **loss):
+    model = liet.create_model(name, **TINY_MODEL)
+    if name == "liet":
+        obj = LIETObjective(LIETLossConfig(vgg_pretrained=False, **loss))
+    elif name == "usi3d":
+        obj = USI3DObjective(USI3DLossConfig(**loss))
+    else:
+        obj = IIDLIObjective(IIDLILossConfig(**loss))
+    return model, obj
+
+
+EXPECTED = {
+    "usi3d": ("adv", "img", "sty", "cnt", "cyc", "phy", "kld", "smooth"),
+    "iid_li": ("adv", "img", "sty", "cnt", "cyc", "phy", "kld", "smooth", "ic", "dense"),
+    "liet": ("adv", "img", "sty", "cnt", "kld", "vgg", "phy", "aa"),
+}
+
+
+@pytest.mark.parametrize("name", ["usi3d", "iid_li", "liet"])
+def test_terms_are_finite_and_named(name):
+    model, obj = make(name)
+    b = batch()
+    d_total, d_terms = obj.discriminator_loss(model, b)
+    g_total, g_terms = obj.generator_loss(model, b)
+    assert set(obj.generator_term_names) == set(EXPECTED[name]) == set(g_terms)
+    assert set(d_terms) == {"adv"}
+    for v in [*g_terms.values(), *d_terms.values(), g_total.item(), d_total.item()]:
+        assert isinstance(v, float) and math.isfinite(v)
+    w = obj.weights
+    assert g_total.item() == pytest.approx(sum(w[k] * v for k, v in g_terms.items()), rel=1e-5)
+
+
+@pytest.mark.parametrize("name", ["usi3d", "iid_li", "liet"])
+def test_discriminator_step_builds_no_generator_graph(name):
+    model, obj = make(name)
+    d_total, _ = obj.discriminator_loss(model, batch(1))
+    d_total.backward()
+    assert all(p.grad is None for p in model.generator_parameters())
+    assert any(p.grad is not None for p in model.discriminator_parameters())
+
+
+def test_liet_without_ilc_leaves_d_l_and_d_i_unused():
+    model, obj = make("liet", ilc=False, aa=0.0, smooth=1.0)
+    assert set(obj.generator_term_names) == {"adv", "img", "sty", "cnt", "kld", "vgg", "phy",
+                                             "smooth"}
+    d_total, _ = obj.discriminator_loss(model, batch(1))
+    d_total.backward()
+    for d in ("L", "I"):
+        assert all(p.grad is None for p in model.discriminators[d].parameters())
+    for d in ("R", "S"):
+        assert all(p.grad is not None for p in model.discriminators[d].parameters())
+    model.zero_grad(set_to_none=True)
+    g_total, terms = obj.generator_loss(model, batch(1))
+    assert "aa" not in terms
+    g_total.backward()
+    # without the ILC paths nothing decodes x_LI or x_IL: the L-style mapping's I code is unused
+    assert all(p.grad is None for d in ("L", "I") for p in model.discriminators[d].parameters())
+
+
+def _count_encodings(model, monkeypatch):
+    calls: list[tuple[str, int]] = []
+    original = type(model).encode
+
+    def encode(self, domain, x):
+        calls.append((domain, id(x)))
+        return original(self, domain, x)
+
+    monkeypatch.setattr(type(model), "encode", encode)
+    for attr in ("encode_content", "encode_style"):
+        orig = getattr(type(model), attr)
+
+        def part(self, domain, x, _orig=orig):
+            calls.append((domain, id(x)))
+            return _orig(self, domain, x)
+
+        monkeypatch.setattr(type(model), attr, part)
+    return calls
+
+
+@pytest.mark.parametrize("name, n_encodings", [("usi3d", 9), ("iid_li", 9), ("liet", 10)])
+def test_each_encoding_is_computed_once(name, n_encodings, monkeypatch):
+    model, obj = make(name)
+    b = batch(1)
+    calls = _count_encodings(model, monkeypatch)
+    obj.generator_loss(model, b)
+    assert len(calls) == n_encodings  # inputs + one re-encoding per translation
+    assert len(set(calls)) == len(calls)  # no input is encoded twice
+
+
+def test_kld_compares_with_the_domain_samples_styles(monkeypatch):
+    from liet.losses import KLDLoss
+
+    model, obj = make("liet")
+    b = batch(1)
+    seen = []
+    monkeypatch.setattr(KLDLoss, "forward", lambda self, pairs, ref=None: seen.append(pairs)
+                        or torch.zeros(()))
+    obj.generator_loss(model, b)
+    (p_ri, p_r), (p_si, p_s) = seen[0]
+    with torch.no_grad():
+        assert torch.allclose(p_r, model.encode_style("R", model.to_network(b["domain_albedo"])))
+        assert torch.allclose(p_s, model.encode_style("S", model.to_network(b["domain_shade"])))
+        codes = model.map_style("I", model.encode_style("I", model.prepare_image(b["image"])))
+        assert torch.allclose(p_ri, codes["R"]) and torch.allclose(p_si, codes["S"])
+
+
+def test_iid_li_image_input_is_prepare_image():
+    model, obj = make("iid_li")
+    b = batch(1)
+    with torch.no_grad():
+        x_i, x_i01, extra = obj.image_input(model, b)
+        assert torch.allclose(x_i, model.prepare_image(b["image"], b["lidar"], b["mask"]))
+        assert x_i.shape[1] == 4 and torch.allclose(model.to_network(x_i01), x_i)
+    assert set(extra) == {"dense"}
+
+
+def test_liet_generated_lidar_is_masked():
+    model, obj = make("liet")
+    y = torch.rand(1, 1, 8, 8) * 2 - 1
+    mask = (torch.rand(1, 1, 8, 8) > 0.5).float()
+    out = obj._mask_lidar(model, y, mask)
+    assert torch.all(out[mask == 0] == model.to_network(torch.zeros(())))
+    assert torch.allclose(out[mask == 1], y[mask == 1], atol=1e-6)
+    _, obj_raw = make("liet", mask_lidar=False)
+    assert obj_raw._mask_lidar(model, y, mask) is y
+
+
+def test_vgg_weights_are_required_for_the_pretrained_loss(tmp_path, monkeypatch):
+    monkeypatch.delenv("LIET_VGG19_WEIGHTS", raising=False)
+    with pytest.raises(VGGWeightsError, match="loss.vgg_weights is not set.*loss.vgg=0"):
+        check_vgg_weights(LIETLossConfig())
+    with pytest.raises(VGGWeightsError, match="no such file"):
+        check_vgg_weights(LIETLossConfig(vgg_weights=str(tmp_path / "vgg19.pth")))
+    assert check_vgg_weights(LIETLossConfig(vgg=0.0)) is None
+    assert check_vgg_weights(LIETLossConfig(vgg_pretrained=False)) is None
+    (tmp_path / "vgg19.pth").write_bytes(b"")
+    assert check_vgg_weights(LIETLossConfig(vgg_weights=str(tmp_path / "vgg19.pth"))).is_file()
+
+
+@pytest.mark.parametrize("name", ["usi3d", "iid_li", "liet"])
+def test_visuals(name):
+    model, obj = make(name)
+    panels, masks = obj.visuals(model, batch(1))
+    assert {"input", "albedo", "shade", "lidar"} <= set(panels)
+    for k, v in panels.items():
+        assert v.shape[0] == 1 and v.shape[-2:] == (64, 64) and 0 <= v.min() <= v.max() <= 1, k
+    assert set(masks) <= set(panels)
