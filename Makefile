@@ -16,7 +16,7 @@ install: $(STAMP)
 
 test: $(STAMP)
 	HF_HUB_OFFLINE=1 $(PY) -m pytest -q tests
-	HF_HUB_OFFLINE=1 $(PY) -m pytest -q --doctest-modules liet/losses
+	HF_HUB_OFFLINE=1 $(PY) -m pytest -q --doctest-modules liet
 
 demo: $(STAMP)
 	$(PY) recipes/liet.py --config recipes/configs/liet_quick.yaml --demo
