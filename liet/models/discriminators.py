@@ -13,7 +13,7 @@ from __future__ import annotations
 from torch import Tensor, nn
 
 from ._registry import DISCRIMINATORS
-from .layers import ConvBlock
+from .layers import ConvBlock, run_chain
 
 __all__ = ["PatchDiscriminator", "MultiScaleDiscriminator"]
 
@@ -33,7 +33,8 @@ class PatchDiscriminator(nn.Module):
         self.head = nn.Conv2d(dim, 1, 1)
 
     def forward(self, x: Tensor) -> Tensor:
-        return self.head(self.blocks(x))
+        x, activ = run_chain(self.blocks, x)  # = self.blocks(x) (see run_chain)
+        return self.head(activ(x))
 
 
 class MultiScaleDiscriminator(nn.Module):

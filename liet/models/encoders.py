@@ -17,7 +17,7 @@ from __future__ import annotations
 from torch import Tensor, nn
 
 from ._registry import ENCODERS
-from .layers import ConvBlock, ResBlocks
+from .layers import ConvBlock, ResBlocks, run_chain
 
 __all__ = ["ContentEncoder", "StyleEncoder"]
 
@@ -54,7 +54,8 @@ class ContentEncoder(nn.Module):
         self.out_channels = dim
 
     def forward(self, x: Tensor) -> Tensor:
-        return self.res(self.blocks(x))
+        x, activ = run_chain(self.blocks, x)  # = self.blocks(x) (see run_chain)
+        return self.res(activ(x))
 
 
 class StyleEncoder(nn.Module):
@@ -87,7 +88,8 @@ class StyleEncoder(nn.Module):
         self.style_dim = style_dim
 
     def forward(self, x: Tensor) -> Tensor:
-        return self.head(self.pool(self.blocks(x)))
+        x, activ = run_chain(self.blocks, x)  # = self.blocks(x) (see run_chain)
+        return self.head(self.pool(activ(x)))
 
 
 @ENCODERS.register

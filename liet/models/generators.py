@@ -61,9 +61,14 @@ class AdaINDecoder(nn.Module):
 
     def forward(self, content: Tensor, style: Tensor) -> Tensor:
         x = self.res(content, self.mlp(style))
+        # = out(up_n(...up_1(interpolate(x)))); each activation is applied after the next
+        # upsampling and padding, which it commutes with (ConvBlock.pre_activation)
+        activ = None
         for up in self.ups:
-            x = up(F.interpolate(x, scale_factor=2.0, mode="nearest"))
-        return self.out(x)
+            x = up.pre_activation(F.interpolate(x, scale_factor=2.0, mode="nearest"),
+                                  activ_in=activ)
+            activ = up.activ
+        return self.out.activ(self.out.pre_activation(x, activ_in=activ))
 
 
 @GENERATORS.register

@@ -1,0 +1,656 @@
+#!/usr/bin/env python
+"""Training and inference benchmark of the zoo's GANs (issue 7).
+
+    python benchmarks/bench.py [--recipe usi3d|iid_li|liet] [--crop 128] [--dtype fp32|bf16]
+                               [--channels-last] [--device cpu|cuda] [--iters N] [--json]
+
+What it measures, each configuration in a fresh subprocess (so the peak memory is that
+configuration's own):
+
+- **train**: full training iterations, ``GANTrainer.train_step`` of ``liet.train`` with the
+  recipe's real objective (``liet.train.objectives``, default loss config) and its Adam
+  optimisers: one discriminator step and one generator step per iteration. Data loading is
+  excluded: the batch is synthetic random tensors of the right shapes and ranges (image,
+  sparse LiDAR intensity and its mask, albedo and shade domain samples, all [0, 1]).
+  Warm-up iterations first, then ``--iters`` timed ones: median, min, max, IQR, process CPU
+  time. FLOPs of one iteration are counted with ``torch.utils.flop_counter.FlopCounterMode``
+  (convolutions and matrix products only, as the reference was counted), per network part
+  and step with ``--flops-detail``. LIET's perceptual loss uses a randomly initialised timm
+  VGG-19 (``loss.vgg_pretrained=false``; no weights can be downloaded here) and its FLOPs
+  **are included** (they are convolutions of the iteration).
+- **infer**: ``model.decompose`` (image -> albedo, shade; IID-LI also takes the LiDAR map)
+  at 256 x 256 and 500 x 600 (H x W), in eval mode under ``torch.inference_mode``; bf16 is
+  ``torch.autocast`` as in ``liet.inference``.
+- **peak RSS** (``resource.getrusage(RUSAGE_SELF).ru_maxrss`` of the worker process;
+  psutil is used for the current RSS if installed) and **achieved GFLOP/s** = counted
+  FLOPs / median time.
+
+The default OpenMP wait policy is ``PASSIVE`` (as in ``recipes/*.py``): on a CPU shared with
+other work, spinning OpenMP threads make iterations up to 10x slower. The load average
+before and after each run is recorded, since other processes on the machine slow it down.
+
+``LIET_BENCH_SRC=/other/checkout`` benchmarks another source tree with this script (for
+A/B comparisons). ``--objective proxy`` times ``benchmarks/_proxy.py`` instead (the model-API stand-in used
+before ``liet.train`` existed). ``--sweep`` runs the matrix recorded in RESULTS.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+
+INFER_SIZES = ((256, 256), (500, 600))
+
+
+# =============================================================================== worker side
+def _peak_rss_gb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2  # KiB -> GiB
+
+
+def _current_rss_gb() -> float | None:
+    try:
+        import psutil  # type: ignore[import-not-found]
+    except ImportError:
+        try:
+            with open("/proc/self/statm") as f:
+                return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1024**3
+        except OSError:
+            return None
+    return psutil.Process().memory_info().rss / 1024**3
+
+
+def _cpu_busy_s() -> float | None:
+    """Busy CPU seconds of the whole machine so far (all CPUs, from /proc/stat)."""
+    try:
+        with open("/proc/stat") as f:
+            fields = [int(v) for v in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    idle = fields[3] + (fields[4] if len(fields) > 4 else 0)  # idle + iowait
+    return (sum(fields[:8]) - idle) / os.sysconf("SC_CLK_TCK")
+
+
+def _own_cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+class OtherLoad:
+    """CPU time that *other* processes used while the block ran, as a share of the machine
+    (0: this benchmark had the machine to itself; 0.5: others used one of two cores)."""
+
+    def __enter__(self):
+        self.t, self.busy, self.own = time.perf_counter(), _cpu_busy_s(), _own_cpu_s()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        busy = _cpu_busy_s()
+        wall = time.perf_counter() - self.t
+        if busy is None or self.busy is None or wall <= 0:
+            self.share = None
+            return
+        others = max(0.0, (busy - self.busy) - (_own_cpu_s() - self.own))
+        self.share = round(others / (wall * (os.cpu_count() or 1)), 3)
+
+
+def machine_busy_share(seconds: float = 2.0) -> float | None:
+    """Share of all CPUs busy over the next ``seconds`` (this process sleeps meanwhile)."""
+    b0, t0 = _cpu_busy_s(), time.perf_counter()
+    time.sleep(seconds)
+    b1 = _cpu_busy_s()
+    if b0 is None or b1 is None:
+        return None
+    return (b1 - b0) / ((time.perf_counter() - t0) * (os.cpu_count() or 1))
+
+
+def _stats(times: list[float]) -> dict[str, float]:
+    t = sorted(times)
+    q = statistics.quantiles(t, n=4) if len(t) >= 2 else [t[0], t[0], t[0]]
+    return {"median_s": statistics.median(t), "min_s": t[0], "max_s": t[-1],
+            "iqr_s": q[2] - q[0], "n": len(t), "times_s": [round(x, 4) for x in times]}
+
+
+def synthetic_batch(crop: int, batch_size: int = 1, seed: int = 0, lidar_density: float = 0.3):
+    """Random training batch of the right shapes and ranges (all in [0, 1])."""
+    import torch
+
+    g = torch.Generator().manual_seed(seed)
+    shape = (batch_size, 1, crop, crop)
+    mask = (torch.rand(shape, generator=g) < lidar_density).float()
+    return {
+        "image": torch.rand(batch_size, 3, crop, crop, generator=g),
+        "lidar": torch.rand(shape, generator=g) * mask,
+        "mask": mask,
+        "domain_albedo": torch.rand(batch_size, 3, crop, crop, generator=g),
+        "domain_shade": torch.rand(batch_size, 3, crop, crop, generator=g),
+    }
+
+
+def _objective_factory(recipe: str):
+    from liet.train import objectives as O
+
+    if recipe == "usi3d":
+        return O.USI3DObjective, O.USI3DLossConfig()
+    if recipe == "iid_li":
+        return O.IIDLIObjective, O.IIDLILossConfig()
+    if recipe == "liet":
+        return O.LIETObjective, O.LIETLossConfig(vgg_pretrained=False)
+    raise ValueError(f"unknown recipe {recipe!r}")
+
+
+class RealStep:
+    """``GANTrainer.train_step`` of liet.train, set up like ``GANTrainer.setup`` minus data,
+    run directory and logging (model, objective, Adam, StepLR on the device)."""
+
+    def __init__(self, recipe: str, precision: str, channels_last: bool, device: str,
+                 model_overrides: dict, fused_adam: bool = False) -> None:
+        import torch
+
+        import liet
+        from liet.train import GANTrainer, TrainConfig
+
+        make_objective, loss_cfg = _objective_factory(recipe)
+        cfg = TrainConfig(precision=precision, channels_last=channels_last, device=device,
+                          model=dict(model_overrides), progress=False)
+        cfg.loss = loss_cfg  # type: ignore[attr-defined]
+        tr = GANTrainer(cfg, recipe=recipe, model_name=recipe, make_objective=make_objective)
+        from liet.train.distributed import DistEnv
+
+        dev = torch.device(device)
+        tr.env = DistEnv(device=dev)
+        model = liet.create_model(recipe, **cfg.model).to(dev)
+        if channels_last:
+            model.to(memory_format=torch.channels_last)
+        tr.model = model
+        tr.objective = make_objective(loss_cfg).to(dev)
+        tr.g_params = [p for p in model.generator_parameters() if p.requires_grad]
+        tr.d_params = [p for p in model.discriminator_parameters() if p.requires_grad]
+        o = cfg.optim
+        adam = {"lr": o.lr, "betas": (o.beta1, o.beta2), "weight_decay": o.weight_decay}
+        tr.opt_g = torch.optim.Adam(tr.g_params, **adam)
+        tr.opt_d = torch.optim.Adam(tr.d_params, **adam)
+        tr.sched_g = torch.optim.lr_scheduler.StepLR(tr.opt_g, o.lr_step, o.lr_gamma)
+        tr.sched_d = torch.optim.lr_scheduler.StepLR(tr.opt_d, o.lr_step, o.lr_gamma)
+        self.trainer, self.model, self.device, self.channels_last = tr, model, dev, channels_last
+        self.description = (f"liet.train.GANTrainer.train_step + {make_objective.__name__}"
+                            f"({type(loss_cfg).__name__} defaults"
+                            f"{', vgg_pretrained=False' if recipe == 'liet' else ''})")
+        if fused_adam:  # what-if: the trainer builds torch.optim.Adam with its defaults
+            tr.opt_g = torch.optim.Adam(tr.g_params, **adam, fused=True)
+            tr.opt_d = torch.optim.Adam(tr.d_params, **adam, fused=True)
+            tr.sched_g = torch.optim.lr_scheduler.StepLR(tr.opt_g, o.lr_step, o.lr_gamma)
+            tr.sched_d = torch.optim.lr_scheduler.StepLR(tr.opt_d, o.lr_step, o.lr_gamma)
+            self.description += " [what-if: Adam(fused=True) instead of the trainer's Adam]"
+
+    def prepare(self, batch):
+        import torch
+
+        out = {}
+        for k, v in batch.items():
+            v = v.to(self.device)
+            if self.channels_last and v.ndim == 4:
+                v = v.contiguous(memory_format=torch.channels_last)
+            out[k] = v
+        return out
+
+    def __call__(self, batch) -> dict:
+        return self.trainer.train_step(batch)
+
+
+class ProxyStep:
+    """``benchmarks/_proxy.py``: the model-API stand-in objective."""
+
+    def __init__(self, recipe: str, precision: str, channels_last: bool, device: str,
+                 model_overrides: dict) -> None:
+        import torch
+
+        import liet
+
+        sys.path.insert(0, str(HERE))
+        from _proxy import ProxyObjective
+
+        model = liet.create_model(recipe, **model_overrides).to(torch.device(device))
+        vgg = None
+        if recipe == "liet":
+            from liet.losses import PerceptualLoss
+
+            vgg = PerceptualLoss(pretrained=False)
+        self.obj = ProxyObjective(model, precision, channels_last, vgg)
+        self.model = model
+        self.description = "benchmarks/_proxy.py ProxyObjective (model API stand-in)"
+
+    def prepare(self, batch):
+        return batch
+
+    def __call__(self, batch) -> dict:
+        return self.obj.step(batch)
+
+
+def _parts(model) -> dict[str, object]:
+    """The model's networks by a short name: ``I.content_encoder``, ``D_R``, ``f_I``, ..."""
+    parts = {}
+    for d, dom in model.domains.items():
+        for k in ("content_encoder", "style_encoder", "generator"):
+            parts[f"{d}.{k}"] = getattr(dom, k)
+    for d, m in model.discriminators.items():
+        parts[f"D_{d}"] = m
+    for d, m in model.mappings.items():
+        parts[f"f_{d}"] = m
+    for k in ("merger", "densifier"):
+        if getattr(model, k, None) is not None:
+            parts[k] = getattr(model, k)
+    return parts
+
+
+class _CallCounter:
+    """Counts forward calls of each part (a context manager)."""
+
+    def __init__(self, model) -> None:
+        self.parts = _parts(model)
+        self.calls: dict[str, int] = {}
+
+    def __enter__(self):
+        self.handles = []
+        for name, mod in self.parts.items():
+            def hook(_m, _i, name=name):
+                self.calls[name] = self.calls.get(name, 0) + 1
+            self.handles.append(mod.register_forward_pre_hook(hook))
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for h in self.handles:
+            h.remove()
+
+
+def _flops_detail(tr, batch) -> dict:
+    """Exact FLOPs of the D and the G step and which networks each step runs how often.
+
+    The totals come from one real iteration (forward and backward, as timed). The per-call
+    forward cost of each network comes from a forward-only pass (FlopCounterMode's
+    attribution of backward FLOPs to modules is unreliable for networks called through
+    model methods, so none is attempted).
+    """
+    import torch
+    from torch.utils.flop_counter import FlopCounterMode
+
+    obj, model = tr.objective, tr.model
+    out: dict = {}
+    with FlopCounterMode(display=False) as fc, _CallCounter(model) as cc:
+        with tr._autocast():
+            d_total, _ = obj.discriminator_loss(model, batch)
+        d_total.backward()
+    out["d_step_gflop"], out["d_step_calls"] = fc.get_total_flops() / 1e9, dict(sorted(cc.calls.items()))
+    for p in tr.d_params:
+        p.requires_grad_(False)
+    try:
+        with FlopCounterMode(display=False) as fc, _CallCounter(model) as cc:
+            with tr._autocast():
+                g_total, _ = obj.generator_loss(model, batch)
+            g_total.backward()
+    finally:
+        for p in tr.d_params:
+            p.requires_grad_(True)
+    out["g_step_gflop"], out["g_step_calls"] = fc.get_total_flops() / 1e9, dict(sorted(cc.calls.items()))
+    tr.opt_g.zero_grad(set_to_none=True)
+    tr.opt_d.zero_grad(set_to_none=True)
+    # forward cost of one call of each network, from a no-grad pass of both steps
+    fwd = FlopCounterMode(display=False, depth=None)
+    with torch.no_grad(), fwd, _CallCounter(model) as cc, tr._autocast():
+        obj.discriminator_terms(model, batch)
+        obj.generator_terms(model, batch)
+    counts = fwd.get_flop_counts()
+    per_call = {}
+    for name, mod in _parts(model).items():
+        cls = type(mod).__name__
+        # a part called on its own is named by its class; several parts share a class, so
+        # divide the class's forward FLOPs by the calls of all parts of that class
+        same = [n for n, m in _parts(model).items() if type(m).__name__ == cls
+                and _parts(model)[n].__class__ is mod.__class__]
+        calls = sum(cc.calls.get(n, 0) for n in same)
+        if calls and cls in counts:
+            per_call[name] = round(sum(counts[cls].values()) / calls / 1e9, 3)
+    out["forward_gflop_per_call"] = per_call
+    return out
+
+
+def run_train(a: argparse.Namespace) -> dict:
+    import torch
+    from torch.utils.flop_counter import FlopCounterMode
+
+    torch.manual_seed(0)
+    overrides = json.loads(a.model) if a.model else {}
+    precision = a.dtype
+    try:
+        if a.objective == "proxy":
+            raise ImportError("proxy requested")
+        step = RealStep(a.recipe, precision, a.channels_last, a.device, overrides, a.fused_adam)
+    except ImportError as e:
+        if a.objective == "real":
+            raise
+        print(f"[bench] liet.train objective unavailable ({e}); using the proxy", file=sys.stderr)
+        step = ProxyStep(a.recipe, precision, a.channels_last, a.device, overrides)
+    batch = step.prepare(synthetic_batch(a.crop, a.batch_size))
+    sync = (torch.cuda.synchronize if step.model.parameters().__next__().is_cuda
+            else (lambda: None))
+
+    # FLOPs of one iteration (also the first warm-up iteration)
+    with FlopCounterMode(display=False) as fc:
+        step(batch)
+    flops = fc.get_total_flops()
+    tr = getattr(step, "trainer", None)
+    detail = _flops_detail(tr, batch) if (tr is not None and a.flops_detail) else {}
+    sync()
+    for _ in range(a.warmup):
+        step(batch)
+    sync()
+    times, cpu = [], []
+    with OtherLoad() as other:
+        for _ in range(a.iters):
+            t0, c0 = time.perf_counter(), time.process_time()
+            logs = step(batch)
+            sync()
+            times.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
+    st = _stats(times)
+    res = {
+        "objective": step.description,
+        "flops_gflop": flops / 1e9,
+        **st,
+        "cpu_s_median": statistics.median(cpu),
+        "other_processes_cpu_share": other.share,
+        "gflops": flops / 1e9 / st["median_s"],
+        "gflops_best": flops / 1e9 / st["min_s"],
+        "last_losses": {k: v for k, v in logs.items() if isinstance(v, float)} if logs else {},
+    }
+    if detail:
+        res["flops_detail"] = detail
+    return res
+
+
+def run_infer(a: argparse.Namespace) -> dict:
+    import contextlib
+
+    import torch
+    from torch.utils.flop_counter import FlopCounterMode
+
+    import liet
+
+    torch.manual_seed(0)
+    overrides = json.loads(a.model) if a.model else {}
+    dev = torch.device(a.device)
+    model = liet.create_model(a.recipe, **overrides).to(dev).eval()
+    if a.channels_last:
+        model.to(memory_format=torch.channels_last)
+    sync = torch.cuda.synchronize if dev.type == "cuda" else (lambda: None)
+
+    def autocast():
+        if a.dtype == "bf16":
+            return torch.autocast(device_type=dev.type, dtype=torch.bfloat16)
+        return contextlib.nullcontext()
+
+    out = {}
+    for h, w in INFER_SIZES:
+        g = torch.Generator().manual_seed(1)
+        image = torch.rand(1, 3, h, w, generator=g).to(dev)
+        lidar = mask = None
+        if model.needs_lidar:
+            mask = (torch.rand(1, 1, h, w, generator=g) < 0.3).float().to(dev)
+            lidar = torch.rand(1, 1, h, w, generator=g).to(dev) * mask
+        if a.channels_last:
+            image = image.contiguous(memory_format=torch.channels_last)
+
+        def run():
+            with autocast():
+                return model.decompose(image, lidar, mask)
+
+        with FlopCounterMode(display=False) as fc:
+            run()
+        for _ in range(a.warmup):
+            run()
+        sync()
+        times = []
+        with OtherLoad() as other:
+            for _ in range(a.infer_iters):
+                t0 = time.perf_counter()
+                run()
+                sync()
+                times.append(time.perf_counter() - t0)
+        st = _stats(times)
+        fl = fc.get_total_flops() / 1e9
+        out[f"{h}x{w}"] = {"flops_gflop": fl, **st, "gflops": fl / st["median_s"],
+                           "other_processes_cpu_share": other.share}
+    return out
+
+
+def worker(a: argparse.Namespace) -> None:
+    import torch
+
+    if a.threads > 0:
+        torch.set_num_threads(a.threads)
+    load0 = os.getloadavg()[0]
+    res: dict = {}
+    if a.worker == "train":
+        res["train"] = run_train(a)
+        res["peak_rss_gb"] = _peak_rss_gb()
+    else:
+        res["infer"] = run_infer(a)
+        res["infer_peak_rss_gb"] = _peak_rss_gb()
+    res["rss_end_gb"] = _current_rss_gb()
+    res["load_before_after"] = [load0, os.getloadavg()[0]]
+    res["threads"] = torch.get_num_threads()
+    import liet
+
+    res["liet_src"] = str(Path(liet.__file__).resolve().parent.parent)
+    print("@@RESULT@@" + json.dumps(res))
+
+
+# =============================================================================== driver side
+def _worker_cmd(a: argparse.Namespace, kind: str) -> list[str]:
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", kind,
+           "--recipe", a.recipe, "--crop", str(a.crop), "--dtype", a.dtype, "--device", a.device,
+           "--iters", str(a.iters), "--warmup", str(a.warmup), "--infer-iters",
+           str(a.infer_iters), "--threads", str(a.threads), "--objective", a.objective,
+           "--batch-size", str(a.batch_size)]
+    if a.channels_last:
+        cmd.append("--channels-last")
+    if a.flops_detail:
+        cmd.append("--flops-detail")
+    if a.fused_adam:
+        cmd.append("--fused-adam")
+    if a.model:
+        cmd += ["--model", a.model]
+    return cmd
+
+
+def _wait_quiet(a: argparse.Namespace) -> float:
+    """Wait (up to ``--wait-timeout`` s) until less than ``--wait-quiet`` of the machine's
+    CPU time is busy (sampled over 3 s); returns the seconds waited."""
+    if not a.wait_quiet:
+        return 0.0
+    t0 = time.time()
+    while time.time() - t0 < a.wait_timeout:
+        share = machine_busy_share(3.0)
+        if share is None or share < a.wait_quiet:
+            break
+        time.sleep(10)
+    return time.time() - t0
+
+
+def _spawn(a: argparse.Namespace, kind: str) -> dict:
+    waited = _wait_quiet(a)
+    env = dict(os.environ)
+    if a.omp_wait_policy == "default":  # libgomp's own (spin, then sleep)
+        env.pop("OMP_WAIT_POLICY", None)
+    else:
+        env.setdefault("OMP_WAIT_POLICY", a.omp_wait_policy)
+    # LIET_BENCH_SRC: another source tree to benchmark (an A/B comparison), else this one
+    env["PYTHONPATH"] = os.pathsep.join(
+        p for p in (os.environ.get("LIET_BENCH_SRC"), str(REPO), env.get("PYTHONPATH")) if p)
+    proc = subprocess.run(_worker_cmd(a, kind), env=env, cwd=str(REPO), capture_output=True,
+                          text=True)
+    for line in proc.stdout.splitlines():
+        if line.startswith("@@RESULT@@"):
+            res = json.loads(line[len("@@RESULT@@"):])
+            res[f"{kind}_waited_for_quiet_s"] = round(waited, 1)
+            return res
+    raise RuntimeError(f"benchmark worker ({kind}) failed (exit {proc.returncode}):\n"
+                       f"{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}")
+
+
+def machine_info() -> dict:
+    import torch
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+            flags = open("/proc/cpuinfo").read()
+        isa = [f for f in ("avx512f", "avx512_bf16", "amx_bf16") if f in flags]
+    except OSError:
+        isa = []
+    return {"cpu": cpu, "logical_cpus": os.cpu_count(), "isa": isa,
+            "torch": torch.__version__, "python": platform.python_version(),
+            "date": time.strftime("%Y-%m-%d %H:%M:%S %Z")}
+
+
+def run_config(a: argparse.Namespace) -> dict:
+    res = {"config": {"recipe": a.recipe, "crop": a.crop, "dtype": a.dtype,
+                      "channels_last": a.channels_last, "device": a.device,
+                      "batch_size": a.batch_size, "iters": a.iters, "warmup": a.warmup,
+                      "threads": a.threads, "objective": a.objective,
+                      "fused_adam_what_if": a.fused_adam,
+                      "omp_wait_policy": (os.environ.get("OMP_WAIT_POLICY", a.omp_wait_policy)
+                                          if a.omp_wait_policy != "default" else "default"),
+                      "model": json.loads(a.model) if a.model else {}}}
+    if not a.no_train:
+        res.update(_spawn(a, "train"))
+    if not a.no_infer:
+        r = _spawn(a, "infer")
+        res["infer"] = r["infer"]
+        res["infer_peak_rss_gb"] = r["infer_peak_rss_gb"]
+        res.setdefault("load_before_after", r["load_before_after"])
+    return res
+
+
+def format_table(results: list[dict]) -> str:
+    head = ("recipe", "crop", "dtype", "CL", "train GFLOP", "median s", "min-max s",
+            "GFLOP/s", "peak RSS GB", "infer 256 s", "infer 500x600 s", "infer GFLOP/s",
+            "others' CPU")
+    rows = []
+    for r in results:
+        c, t, i = r["config"], r.get("train"), r.get("infer", {})
+        i256, i500 = i.get("256x256"), i.get("500x600")
+        rows.append((
+            c["recipe"], str(c["crop"]), c["dtype"], "y" if c["channels_last"] else "n",
+            f"{t['flops_gflop']:.0f}" if t else "-",
+            f"{t['median_s']:.2f}" if t else "-",
+            f"{t['min_s']:.2f}-{t['max_s']:.2f}" if t else "-",
+            f"{t['gflops']:.0f}" if t else "-",
+            f"{r['peak_rss_gb']:.2f}" if t else "-",
+            f"{i256['median_s']:.3f}" if i256 else "-",
+            f"{i500['median_s']:.3f}" if i500 else "-",
+            f"{i256['gflops']:.0f}" if i256 else "-",
+            "/".join("-" if v is None else f"{100 * v:.0f}%" for v in (
+                (t or {}).get("other_processes_cpu_share"),
+                (i256 or {}).get("other_processes_cpu_share"))),
+        ))
+    widths = [max(len(h), *(len(row[k]) for row in rows)) for k, h in enumerate(head)]
+    note = ("others' CPU: share of the machine's CPU time that other processes used while "
+            "the training / 256x256 inference iterations were timed")
+    line = lambda cells: "| " + " | ".join(s.rjust(w) for s, w in zip(cells, widths)) + " |"  # noqa: E731
+    out = [line(head), "|" + "|".join("-" * (w + 2) for w in widths) + "|"]
+    out += [line(row) for row in rows]
+    return "\n".join(out + [note])
+
+
+SWEEP = [  # (recipe, crop, dtype, channels_last)
+    ("usi3d", 128, "fp32", False), ("usi3d", 128, "bf16", True),
+    ("usi3d", 256, "fp32", False), ("usi3d", 256, "bf16", True),
+    ("iid_li", 128, "fp32", False), ("iid_li", 128, "bf16", True), ("iid_li", 256, "bf16", True),
+    ("liet", 128, "fp32", False), ("liet", 128, "bf16", True), ("liet", 256, "bf16", True),
+]
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--recipe", default="usi3d", choices=("usi3d", "iid_li", "liet"))
+    p.add_argument("--crop", type=int, default=128)
+    p.add_argument("--dtype", default="fp32", choices=("fp32", "bf16"))
+    p.add_argument("--channels-last", action="store_true")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--iters", type=int, default=5, help="timed training iterations")
+    p.add_argument("--warmup", type=int, default=2, help="warm-up iterations (after the counted one)")
+    p.add_argument("--infer-iters", type=int, default=10)
+    p.add_argument("--batch-size", type=int, default=1)
+    p.add_argument("--threads", type=int, default=2, help="torch.set_num_threads (0: default)")
+    p.add_argument("--objective", default="auto", choices=("auto", "real", "proxy"))
+    p.add_argument("--model", default="", help="JSON overrides for liet.create_model")
+    p.add_argument("--omp-wait-policy", default="PASSIVE", choices=("PASSIVE", "ACTIVE", "default"),
+                   help="OMP_WAIT_POLICY of the workers (an OMP_WAIT_POLICY in the environment "
+                        "wins; 'default': unset)")
+    p.add_argument("--fused-adam", action="store_true",
+                   help="what-if: time the step with Adam(fused=True) (not the trainer's code)")
+    p.add_argument("--wait-quiet", type=float, default=0.0, metavar="SHARE",
+                   help="before each worker, wait until less than SHARE (e.g. 0.1) of the "
+                        "machine's CPU time is busy")
+    p.add_argument("--wait-timeout", type=float, default=1800.0)
+    p.add_argument("--no-train", action="store_true")
+    p.add_argument("--no-infer", action="store_true")
+    p.add_argument("--flops-detail", action="store_true",
+                   help="FLOPs per step (D, G) and per network part")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--sweep", action="store_true", help="run the RESULTS.md matrix")
+    p.add_argument("--out", type=Path, default=None, help="also write the JSON here")
+    p.add_argument("--worker", choices=("train", "infer"), help=argparse.SUPPRESS)
+    a = p.parse_args(argv)
+    if a.worker:
+        worker(a)
+        return 0
+    if a.sweep:
+        results = []
+        for recipe, crop, dtype, cl in SWEEP:
+            b = argparse.Namespace(**vars(a))
+            b.recipe, b.crop, b.dtype, b.channels_last = recipe, crop, dtype, cl
+            print(f"[bench] {recipe} crop {crop} {dtype}{' channels_last' if cl else ''} ...",
+                  file=sys.stderr, flush=True)
+            results.append(run_config(b))
+        obj = {"machine": machine_info(), "results": results}
+    else:
+        r = run_config(a)
+        obj = {"machine": machine_info(), **r}
+        results = [r]
+    if a.out:
+        a.out.write_text(json.dumps(obj, indent=1))
+    if a.json:
+        print(json.dumps(obj))
+    else:
+        m = obj["machine"]
+        print(f"{m['cpu']} ({m['logical_cpus']} logical CPUs, {', '.join(m['isa'])}), "
+              f"torch {m['torch']}, {m['date']}")
+        print(format_table(results))
+        for r in results:
+            t = r.get("train")
+            if t:
+                print(f"{r['config']['recipe']}: {t['objective']}")
+            if t and "flops_detail" in t:
+                print(json.dumps(t["flops_detail"], indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
