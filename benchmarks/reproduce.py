@@ -1,0 +1,224 @@
+#!/usr/bin/env python
+"""Reproduce the LIET paper's comparisons (Tables 1, 3, 4) on the embedded synthetic data.
+
+Trains USI3D, IID-LI and LIET (and the ablations) with their CPU-sized quick presets,
+all with the same budget (iterations and a wall-clock cap), data and seed; evaluates
+them and the four classic baselines on the synthetic test split; writes the tables
+(Markdown + JSON) and a figure of decompositions on scenes with strong cast shadows.
+
+    python benchmarks/reproduce.py                       # the whole study (hours on 2 cores)
+    python benchmarks/reproduce.py --only usi3d,iid_li,liet --iters 500 --minutes 7
+    python benchmarks/reproduce.py --eval-only           # re-score finished runs
+
+Runs already finished in ``--out`` are reused (delete a run folder to retrain it), and an
+interrupted run resumes from its last checkpoint (``resume=auto``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+# name -> (recipe, overrides): Table 1 models, then the Table 3 / Table 4 variants
+STUDY: dict[str, tuple[str, list[str]]] = {
+    "usi3d": ("usi3d", []),  # USI3D** (with smoothness, the original)
+    "iid_li": ("iid_li", []),  # IID-LI** (with smoothness, the original)
+    "liet": ("liet", []),  # LIET** (no smoothness, the paper's)
+    "liet_no_aa": ("liet", ["loss.aa=0"]),
+    "liet_no_in": ("liet", ["loss.instance_norm=false"]),
+    "liet_no_gray": ("liet", ["loss.grayscale=false"]),
+    "liet_no_ilc": ("liet", ["loss.ilc=false"]),
+    "liet_smooth": ("liet", ["loss.smooth=1"]),
+    "usi3d_no_smooth": ("usi3d", ["loss.smooth=0"]),
+    "iid_li_no_smooth": ("iid_li", ["loss.smooth=0"]),
+}
+BASELINES = ("baseline_r", "baseline_s", "retinex", "color_retinex")
+COLUMNS = [
+    ("sampled/whdr", "WHDR bal."), ("all/whdr", "WHDR all"),
+    ("sampled/whdr_shadow_edge", "WHDR shadow"),
+    ("sampled/f_score", "F bal."), ("sampled/precision", "P bal."), ("sampled/recall", "R bal."),
+    ("all/f_score", "F all"),
+    ("si_lmse_albedo", "si-LMSE R"), ("si_lmse_shade", "si-LMSE S"),
+    ("shadow_leakage", "leakage"),
+]
+
+
+def train(name: str, out: Path, iters: int, minutes: float, seed: int, extra: list[str]) -> Path:
+    recipe, overrides = STUDY[name]
+    run_dir = out / "runs" / name
+    if (run_dir / "DONE").is_file():
+        print(f"[{name}] finished before: reusing {run_dir}", flush=True)
+        return run_dir
+    cmd = [sys.executable, str(REPO / "recipes" / f"{recipe}.py"),
+           "--config", str(REPO / "recipes" / "configs" / f"{recipe}_quick.yaml"),
+           f"iters={iters}", f"max_train_minutes={minutes}", f"seed={seed}",
+           f"run_dir={run_dir}", "progress=false", "image_every=0",
+           *(["resume=auto"] if (run_dir / "resume.pt").exists() else []),
+           *overrides, *extra]
+    print(f"[{name}] {' '.join(cmd[1:])}", flush=True)
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, cwd=REPO)
+    seconds = time.perf_counter() - t0
+    steps = _last_step(run_dir)
+    (run_dir / "DONE").write_text(json.dumps({"seconds": round(seconds, 1), "steps": steps}))
+    print(f"[{name}] done: {steps} iterations in {seconds:.0f} s", flush=True)
+    return run_dir
+
+
+def _last_step(run_dir: Path) -> int | None:
+    log = run_dir / "log.jsonl"
+    if not log.is_file():
+        return None
+    step = None
+    for line in log.read_text().splitlines():
+        try:
+            step = json.loads(line).get("step", step)
+        except json.JSONDecodeError:
+            continue
+    return step
+
+
+def _checkpoint(run_dir: Path) -> Path:
+    for cand in (run_dir / "model.safetensors", *sorted(run_dir.glob("**/model.safetensors"))):
+        if cand.is_file():
+            return cand
+    raise FileNotFoundError(f"no model.safetensors under {run_dir}")
+
+
+def evaluate_all(out: Path, root: Path, names: list[str]) -> dict[str, dict]:
+    import liet
+    from liet.eval import evaluate_model
+
+    results: dict[str, dict] = {}
+    for name in [*BASELINES, *names]:
+        if name in BASELINES:
+            model = liet.create_model(name)
+        else:
+            run_dir = out / "runs" / name
+            if not (run_dir / "DONE").is_file():
+                continue
+            model = liet.load_model(_checkpoint(run_dir))
+        t0 = time.perf_counter()
+        r = evaluate_model(model, root, split="test")
+        r["eval_seconds"] = round(time.perf_counter() - t0, 1)
+        if name not in BASELINES:
+            r["train"] = json.loads((out / "runs" / name / "DONE").read_text())
+        results[name] = r
+        print(f"[eval] {name}: WHDR bal. {r.get('sampled/whdr', float('nan')):.4f}, "
+              f"all {r.get('all/whdr', float('nan')):.4f}, "
+              f"leakage {r.get('shadow_leakage', float('nan')):.3f}", flush=True)
+    return results
+
+
+def table(results: dict[str, dict], names: list[str]) -> str:
+    head = "| model | " + " | ".join(c for _, c in COLUMNS) + " | train |"
+    rows = [head, "|" + "---|" * (len(COLUMNS) + 2)]
+    for name in names:
+        if name not in results:
+            continue
+        r = results[name]
+        cells = []
+        for key, _ in COLUMNS:
+            v = r.get(key)
+            cells.append("–" if v is None or v != v else f"{v:.3f}")
+        t = r.get("train")
+        budget = f"{t['steps']} it, {t['seconds'] / 60:.1f} min" if t else "–"
+        rows.append(f"| {name} | " + " | ".join(cells) + f" | {budget} |")
+    return "\n".join(rows)
+
+
+def figure(out: Path, root: Path, path: Path, n_scenes: int = 3) -> None:
+    """Input, LiDAR (cividis), and albedo / shade of USI3D, IID-LI and LIET per scene."""
+    import cv2
+    import numpy as np
+    import torch
+
+    import liet
+    from liet.data.io import read_image, read_lidar, read_mask
+
+    names = (root / "splits" / "test.txt").read_text().split()
+    shadow = {n: cv2.imread(str(root / "shadow" / f"{n}.png"), cv2.IMREAD_GRAYSCALE).mean()
+              for n in names}
+    chosen = sorted(names, key=lambda n: -shadow[n])[:n_scenes]
+    models = {}
+    for name, label in (("usi3d", "USI3D"), ("iid_li", "IID-LI"), ("liet", "LIET")):
+        run_dir = out / "runs" / name
+        if (run_dir / "DONE").is_file():
+            models[label] = liet.load_model(_checkpoint(run_dir))
+
+    def u8(t: torch.Tensor) -> np.ndarray:
+        a = (t.clamp(0, 1).permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
+        return cv2.cvtColor(a, cv2.COLOR_RGB2BGR) if a.shape[2] == 3 else a
+
+    def label(img: np.ndarray, text: str) -> np.ndarray:
+        bar = np.full((22, img.shape[1], 3), 255, np.uint8)
+        cv2.putText(bar, text, (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+        return np.vstack([bar, img])
+
+    rows = []
+    for n in chosen:
+        image = torch.from_numpy(read_image(root / "image" / f"{n}.png")).permute(2, 0, 1)
+        lidar_np = read_lidar(root / "lidar" / f"{n}.png")
+        mask_np = read_mask(root / "mask" / f"{n}.png")
+        lidar = torch.from_numpy(lidar_np)[None]
+        mask = torch.from_numpy(mask_np.astype(np.float32))[None]
+        lid = cv2.applyColorMap((lidar_np * 255).astype(np.uint8), cv2.COLORMAP_CIVIDIS)
+        lid[~mask_np] = 0
+        tiles = [label(u8(image), "input"), label(lid, "LiDAR intensity")]
+        for lab, model in models.items():
+            kw = {"lidar": lidar[None], "mask": mask[None]} if model.needs_lidar else {}
+            a, s = model.decompose(image[None], **kw)
+            tiles += [label(u8(a[0]), f"{lab} albedo"), label(u8(s[0]), f"{lab} shade")]
+        rows.append(np.hstack(tiles))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(path), np.vstack(rows))
+    print(f"[figure] {path} (scenes {', '.join(chosen)})", flush=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", default=str(REPO / "runs" / "reproduce"), help="study folder")
+    p.add_argument("--only", default=",".join(STUDY), help="comma-separated study entries")
+    p.add_argument("--iters", type=int, default=500, help="training iterations per model")
+    p.add_argument("--minutes", type=float, default=7.0, help="wall-clock cap per model")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--eval-only", action="store_true", help="score finished runs, train nothing")
+    p.add_argument("--figure", default=str(REPO / "docs" / "results.png"))
+    p.add_argument("overrides", nargs="*", help="key=value overrides passed to every recipe")
+    args = p.parse_args(argv)
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+    from liet.data import ensure_synthetic_dataset
+
+    out = Path(args.out)
+    names = [n.strip() for n in args.only.split(",") if n.strip()]
+    unknown = [n for n in names if n not in STUDY]
+    if unknown:
+        p.error(f"unknown study entries {unknown}; valid: {', '.join(STUDY)}")
+    root = ensure_synthetic_dataset()
+    if not args.eval_only:
+        for n in names:
+            train(n, out, args.iters, args.minutes, args.seed, args.overrides)
+    results = evaluate_all(out, root, names)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").write_text(json.dumps(results, indent=1, default=str))
+    md = ["# Results on the embedded synthetic test split", "",
+          f"Command: `python benchmarks/reproduce.py --iters {args.iters} --minutes "
+          f"{args.minutes} --only {','.join(names)}`", "",
+          table(results, [*BASELINES, *names])]
+    (out / "results.md").write_text("\n".join(md) + "\n")
+    print("\n".join(md))
+    figure(out, root, Path(args.figure))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
