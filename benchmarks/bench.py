@@ -577,6 +577,29 @@ def format_table(results: list[dict]) -> str:
     return "\n".join(out + [note])
 
 
+def compare_table(base: dict, new: dict) -> str:
+    """Markdown table of two sweep JSONs (``--out`` files): times and the speed-up."""
+    def key(r):
+        c = r["config"]
+        return (c["recipe"], c["crop"], c["dtype"], c["channels_last"])
+
+    old = {key(r): r for r in base["results"]}
+    rows = ["| recipe | crop | dtype | CL | train s before | train s after | speed-up | "
+            "GFLOP/s after | peak RSS GB before / after | infer 256 s before / after |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in new["results"]:
+        b = old.get(key(r))
+        if b is None:
+            continue
+        t0, t1 = b["train"]["median_s"], r["train"]["median_s"]
+        i0, i1 = b["infer"]["256x256"]["median_s"], r["infer"]["256x256"]["median_s"]
+        rec, crop, dtype, cl = key(r)
+        rows.append(f"| {rec} | {crop} | {dtype} | {'y' if cl else 'n'} | {t0:.2f} | {t1:.2f} | "
+                    f"{t0 / t1:.2f}x | {r['train']['gflops']:.0f} | "
+                    f"{b['peak_rss_gb']:.2f} / {r['peak_rss_gb']:.2f} | {i0:.3f} / {i1:.3f} |")
+    return "\n".join(rows)
+
+
 SWEEP = [  # (recipe, crop, dtype, channels_last)
     ("usi3d", 128, "fp32", False), ("usi3d", 128, "bf16", True),
     ("usi3d", 256, "fp32", False), ("usi3d", 256, "bf16", True),
@@ -616,8 +639,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--sweep", action="store_true", help="run the RESULTS.md matrix")
     p.add_argument("--out", type=Path, default=None, help="also write the JSON here")
+    p.add_argument("--compare", nargs=2, type=Path, metavar=("BEFORE.json", "AFTER.json"),
+                   help="print a markdown table comparing two --sweep --out files")
     p.add_argument("--worker", choices=("train", "infer"), help=argparse.SUPPRESS)
     a = p.parse_args(argv)
+    if a.compare:
+        print(compare_table(*(json.loads(f.read_text()) for f in a.compare)))
+        return 0
     if a.worker:
         worker(a)
         return 0

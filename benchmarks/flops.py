@@ -55,8 +55,14 @@ def _count(fn, model):
     return fc.get_total_flops() / 1e9, dict(sorted(cc.calls.items()))
 
 
-def reference_iteration(model, batch, style_dim: int):
-    """(d_step_fn, g_step_fn) doing the reference's work (see the module docstring)."""
+def reference_iteration(model, batch, style_dim: int, deduplicated: bool = False):
+    """(d_step_fn, g_step_fn) doing the reference's work (see the module docstring).
+
+    ``deduplicated``: the same iteration without the reference's redundant work -- each
+    real scored once per discriminator (its loss repeated per fake, so loss and gradients
+    are unchanged), the unused R / S style codes of the D step not encoded, and no
+    discriminator weight gradients in the G step. What liet's usi3d objective should cost.
+    """
     import torch
 
     def l1(a, b):
@@ -72,19 +78,30 @@ def reference_iteration(model, batch, style_dim: int):
         x_i = model.to_network(batch["image"])
         x_r = model.to_network(batch["domain_albedo"])
         x_s = model.to_network(batch["domain_shade"])
-        c_r, _ = model.encode("R", x_r)
-        c_s, _ = model.encode("S", x_s)
+        if deduplicated:
+            c_r, c_s = model.encode_content("R", x_r), model.encode_content("S", x_s)
+        else:
+            c_r, _ = model.encode("R", x_r)
+            c_s, _ = model.encode("S", x_s)
         c_i, s_i = model.encode("I", x_i)
         codes = model.map_style("I", s_i)
         fakes = [("R", model.decode("R", c_s, prior(1)), x_r),
                  ("R", model.decode("R", c_i, codes["R"]), x_r),
                  ("S", model.decode("S", c_r, prior(-1)), x_s),
                  ("S", model.decode("S", c_i, codes["S"]), x_s)]
-        loss = sum(lsgan(model.discriminate(d, f.detach()), 0) + lsgan(model.discriminate(d, r), 1)
-                   for d, f, r in fakes)
+        if deduplicated:
+            real = {"R": model.discriminate("R", x_r), "S": model.discriminate("S", x_s)}
+            loss = sum(lsgan(model.discriminate(d, f.detach()), 0) + lsgan(real[d], 1)
+                       for d, f, _ in fakes)
+        else:
+            loss = sum(lsgan(model.discriminate(d, f.detach()), 0)
+                       + lsgan(model.discriminate(d, r), 1) for d, f, r in fakes)
         loss.backward()
 
     def g_step():
+        if deduplicated:
+            for p in model.discriminator_parameters():
+                p.requires_grad_(False)
         x_i = model.to_network(batch["image"])
         x_r = model.to_network(batch["domain_albedo"])
         x_s = model.to_network(batch["domain_shade"])
@@ -142,7 +159,7 @@ def count_recipe(recipe: str, crop: int) -> dict:
             "total_gflop": d + g, "d_step_calls": d_calls, "g_step_calls": g_calls}
 
 
-def count_reference(crop: int) -> dict:
+def count_reference(crop: int, deduplicated: bool = False) -> dict:
     import torch
 
     import liet
@@ -150,12 +167,13 @@ def count_reference(crop: int) -> dict:
     batch = _meta_batch(crop)
     with torch.device("meta"):
         model = liet.create_model("usi3d")
-    d_fn, g_fn = reference_iteration(model, batch, model.config["style_dim"])
+    d_fn, g_fn = reference_iteration(model, batch, model.config["style_dim"], deduplicated)
     d, d_calls = _count(d_fn, model)
     g, g_calls = _count(g_fn, model)
-    return {"recipe": "reference usi3d", "crop": crop, "d_step_gflop": d, "g_step_gflop": g,
+    name = "reference, dedup." if deduplicated else "reference usi3d"
+    return {"recipe": name, "crop": crop, "d_step_gflop": d, "g_step_gflop": g,
             "total_gflop": d + g, "d_step_calls": d_calls, "g_step_calls": g_calls,
-            "reported_gflop": REFERENCE_GFLOP.get(crop)}
+            "reported_gflop": None if deduplicated else REFERENCE_GFLOP.get(crop)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -167,19 +185,25 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for crop in a.crop:
         ref = count_reference(crop)
-        rows.append(ref)
+        dedup = count_reference(crop, deduplicated=True)
+        dedup["vs_reference"] = dedup["total_gflop"] / ref["total_gflop"] - 1
+        rows += [ref, dedup]
         for r in a.recipe:
             row = count_recipe(r, crop)
             if r == "usi3d":
                 row["vs_reference"] = row["total_gflop"] / ref["total_gflop"] - 1
+                row["vs_deduplicated"] = row["total_gflop"] / dedup["total_gflop"] - 1
             rows.append(row)
     if a.json:
         print(json.dumps(rows, indent=1))
         return 0
-    print(f"{'iteration':18s} {'crop':>4s} {'D step':>9s} {'G step':>9s} {'total':>9s}  vs reference")
+    print(f"{'iteration':18s} {'crop':>4s} {'D step':>9s} {'G step':>9s} {'total':>9s}  "
+          "vs reference (vs dedup.)")
     for r in rows:
         vs = (f"{100 * r['vs_reference']:+.2f} %" if "vs_reference" in r else
               f"(reported {r['reported_gflop']:.0f})" if r.get("reported_gflop") else "")
+        if "vs_deduplicated" in r:
+            vs += f" ({100 * r['vs_deduplicated']:+.2f} %)"
         print(f"{r['recipe']:18s} {r['crop']:4d} {r['d_step_gflop']:9.1f} {r['g_step_gflop']:9.1f} "
               f"{r['total_gflop']:9.1f}  {vs}")
     print("\nnetwork calls per step (D step | G step):")

@@ -35,9 +35,12 @@ Generator terms (``name``: IIW-config weight):
 - ``smooth`` (1; 0 switches it off): multi-scale albedo smoothness of x_RI guided by the
   input image (the "**" configuration, on by default as in the original).
 
-Discriminator (weighted by ``adv``): D_R scores x_R as real and x_RS, x_RI, x_RI~ as fake;
-D_S scores x_S as real and x_SR, x_SI, x_SI~ as fake. Each real output is computed once
-and paired with every fake of its discriminator (eq. 4 repeats ``log D_R(x_R)`` likewise).
+Discriminator (weighted by ``adv``): D_R scores x_R as real and x_RS, x_RI as fake; D_S
+scores x_S as real and x_SR, x_SI as fake -- the fakes the reference's D step trains on
+(the random-style image translations x_RI~, x_SI~ are fakes only in the G step). Each real
+output is computed once and paired with every fake of its discriminator, which gives the
+reference's loss and gradients (it scores the real once per fake) without its second
+pass (eq. 4 repeats ``log D_R(x_R)`` likewise).
 Every sum runs over the whole batch (the reference assumes batch 1 in places).
 """
 
@@ -122,9 +125,9 @@ class USI3DObjective(Objective):
             codes = model.map_style("I", p_I)
             z_R = random_styles(p_I, self.cfg.prior_mean).to(p_I.dtype)
             z_S = random_styles(p_I, -self.cfg.prior_mean).to(p_I.dtype)
-            fakes_R = [model.decode("R", c_I, codes["R"]), model.decode("R", c_I, z_R),
+            fakes_R = [model.decode("R", c_I, codes["R"]),
                        model.decode("R", model.encode_content("S", x_S), z_R)]
-            fakes_S = [model.decode("S", c_I, codes["S"]), model.decode("S", c_I, z_S),
+            fakes_S = [model.decode("S", c_I, codes["S"]),
                        model.decode("S", model.encode_content("R", x_R), z_S)]
         real_R = model.discriminate("R", x_R)
         real_S = model.discriminate("S", x_S)
