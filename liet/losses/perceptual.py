@@ -300,11 +300,21 @@ def _perceptual(
     _check_image(prediction, "prediction", spec)
     _check_image(target, "target", spec)
     check_same_shape(prediction, target, "prediction", "target")
-    batch = prediction.shape[0]
-    feats = _extract(torch.cat([prediction, target]), spec, source)
+    if target.requires_grad and torch.is_grad_enabled():
+        # both sides need gradients: one batched pass
+        batch = prediction.shape[0]
+        feats = _extract(torch.cat([prediction, target]), spec, source)
+        pairs = {n: (f[:batch], f[batch:]) for n, f in feats.items()}
+    else:
+        # a constant target (the usual case): its features need no graph, and the backward
+        # pass runs through the prediction's half only
+        f_pred = _extract(prediction, spec, source)
+        with torch.no_grad():
+            f_tgt = _extract(target, spec, source)
+        pairs = {n: (f_pred[n], f_tgt[n]) for n in spec.names}
     total: Tensor | None = None
     for name, weight in zip(spec.names, spec.weights):
-        f_pred, f_target = feats[name][:batch], feats[name][batch:]
+        f_pred, f_target = pairs[name]
         diff = f_pred - f_target
         d = diff.abs() if distance == "l1" else diff.square()
         if reduction == "mean":

@@ -229,3 +229,31 @@ def test_backbone_built_under_inference_mode_still_trains():
     x = torch.rand(1, 3, 8, 8, requires_grad=True)
     loss(x, torch.rand(1, 3, 8, 8)).backward()
     assert x.grad is not None
+
+
+def test_constant_target_takes_the_no_graph_path_with_the_same_gradient():
+    """A target without gradients is encoded under no_grad (the backward pass skips it);
+    value and prediction gradient equal those of the batched path taken when it has them."""
+    torch.manual_seed(0)
+    loss = PerceptualLoss(layers=SHALLOW, pretrained=False).double()
+    pred = torch.rand(2, 3, 16, 16, dtype=torch.float64, requires_grad=True)
+    target = torch.rand(2, 3, 16, 16, dtype=torch.float64)
+    v_const = loss(pred, target)
+    (g_const,) = torch.autograd.grad(v_const, pred)
+    target_g = target.clone().requires_grad_(True)
+    v_both = loss(pred, target_g)
+    g_pred, g_target = torch.autograd.grad(v_both, (pred, target_g))
+    torch.testing.assert_close(v_const, v_both)
+    torch.testing.assert_close(g_const, g_pred)
+    assert g_target.abs().sum() > 0
+    # nothing of the target's encoding is kept for backward on the constant path
+    seen = []
+
+    def pack(t):
+        if t.dim() == 4 and t.shape[-1] >= 8:  # activations, not the 3x3 weights
+            seen.append(t.shape[0])
+        return t
+
+    with torch.autograd.graph.saved_tensors_hooks(pack, lambda t: t):
+        loss(pred, target)
+    assert seen and all(n == 2 for n in seen), "no batched (4-image) activation is saved"
