@@ -7,7 +7,7 @@ them and the four classic baselines on the synthetic test split; writes the tabl
 (Markdown + JSON) and a figure of decompositions on scenes with strong cast shadows.
 
     python benchmarks/reproduce.py                       # the whole study (hours on 2 cores)
-    python benchmarks/reproduce.py --only usi3d,iid_li,liet --iters 500 --minutes 7
+    python benchmarks/reproduce.py --only usi3d,iid_li,liet --iters 500 --minutes 10
     python benchmarks/reproduce.py --eval-only           # re-score finished runs
 
 Runs already finished in ``--out`` are reused (delete a run folder to retrain it), and an
@@ -51,26 +51,65 @@ COLUMNS = [
 ]
 
 
-def train(name: str, out: Path, iters: int, minutes: float, seed: int, extra: list[str]) -> Path:
+def _train_command(name: str, run_dir: Path, iters: int, minutes: float, seed: int,
+                   threads: int, extra: list[str]) -> list[str]:
     recipe, overrides = STUDY[name]
-    run_dir = out / "runs" / name
-    if (run_dir / "DONE").is_file():
-        print(f"[{name}] finished before: reusing {run_dir}", flush=True)
-        return run_dir
-    cmd = [sys.executable, str(REPO / "recipes" / f"{recipe}.py"),
-           "--config", str(REPO / "recipes" / "configs" / f"{recipe}_quick.yaml"),
-           f"iters={iters}", f"max_train_minutes={minutes}", f"seed={seed}",
-           f"run_dir={run_dir}", "progress=false", "image_every=0",
-           *(["resume=auto"] if (run_dir / "resume.pt").exists() else []),
-           *overrides, *extra]
-    print(f"[{name}] {' '.join(cmd[1:])}", flush=True)
-    t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, cwd=REPO)
-    seconds = time.perf_counter() - t0
-    steps = _last_step(run_dir)
-    (run_dir / "DONE").write_text(json.dumps({"seconds": round(seconds, 1), "steps": steps}))
-    print(f"[{name}] done: {steps} iterations in {seconds:.0f} s", flush=True)
-    return run_dir
+    return [sys.executable, str(REPO / "recipes" / f"{recipe}.py"),
+            "--config", str(REPO / "recipes" / "configs" / f"{recipe}_quick.yaml"),
+            f"iters={iters}", f"max_train_minutes={minutes}", f"seed={seed}",
+            f"threads={threads}", f"run_dir={run_dir}", "progress=false", "image_every=0",
+            f"eval_every={max(1, iters // 4)}",  # a learning curve (eval/* in log.jsonl)
+            "resume=auto",  # a new run, or the interrupted one continued from its checkpoint
+            *overrides, *extra]
+
+
+def train_all(names: list[str], out: Path, iters: int, minutes: float, seed: int,
+              extra: list[str], jobs: int) -> None:
+    """Train every study entry not finished before, ``jobs`` at a time.
+
+    Each run gets ``cpu_count // jobs`` torch threads: the quick presets' small networks
+    are bound by per-operation overheads, so two one-thread runs side by side finish
+    about twice as fast as two two-thread runs one after the other (benchmarks/RESULTS.md).
+    A run's output goes to ``<run_dir>/train.log``; ``DONE`` marks a finished run.
+    """
+    threads = max(1, (os.cpu_count() or 1) // max(1, jobs))
+    queue = []
+    for name in names:
+        run_dir = out / "runs" / name
+        if (run_dir / "DONE").is_file():
+            print(f"[{name}] finished before: reusing {run_dir}", flush=True)
+        else:
+            queue.append(name)
+    running: dict[str, tuple[subprocess.Popen, float, Path]] = {}
+    failed = []
+    while queue or running:
+        while queue and len(running) < max(1, jobs):
+            name = queue.pop(0)
+            run_dir = out / "runs" / name
+            run_dir.mkdir(parents=True, exist_ok=True)
+            cmd = _train_command(name, run_dir, iters, minutes, seed, threads, extra)
+            print(f"[{name}] {' '.join(cmd[1:])}", flush=True)
+            log = open(run_dir / "train.log", "a")
+            running[name] = (subprocess.Popen(cmd, cwd=REPO, stdout=log, stderr=subprocess.STDOUT),
+                             time.perf_counter(), run_dir)
+        time.sleep(2)
+        for name, (proc, t0, run_dir) in list(running.items()):
+            if proc.poll() is None:
+                continue
+            del running[name]
+            seconds = time.perf_counter() - t0
+            if proc.returncode != 0:
+                failed.append(name)
+                print(f"[{name}] FAILED (exit {proc.returncode}); see {run_dir / 'train.log'}",
+                      flush=True)
+                continue
+            steps = _last_step(run_dir)
+            (run_dir / "DONE").write_text(json.dumps(
+                {"seconds": round(seconds, 1), "steps": steps, "threads": threads,
+                 "parallel_jobs": jobs}))
+            print(f"[{name}] done: {steps} iterations in {seconds:.0f} s", flush=True)
+    if failed:
+        raise SystemExit(f"training failed for {', '.join(failed)} (rerun to resume them)")
 
 
 def _last_step(run_dir: Path) -> int | None:
@@ -170,8 +209,11 @@ def figure(out: Path, root: Path, path: Path, n_scenes: int = 3) -> None:
         mask_np = read_mask(root / "mask" / f"{n}.png")
         lidar = torch.from_numpy(lidar_np)[None]
         mask = torch.from_numpy(mask_np.astype(np.float32))[None]
-        lid = cv2.applyColorMap((lidar_np * 255).astype(np.uint8), cv2.COLORMAP_CIVIDIS)
-        lid[~mask_np] = 0
+        # sparse scan points, grown to 3 x 3 so they show at print size; black = no return
+        grown = cv2.dilate(np.where(mask_np, lidar_np, 0).astype(np.float32), np.ones((3, 3)))
+        seen = cv2.dilate(mask_np.astype(np.uint8), np.ones((3, 3))) > 0
+        lid = cv2.applyColorMap((grown * 255).round().astype(np.uint8), cv2.COLORMAP_CIVIDIS)
+        lid[~seen] = 0
         tiles = [label(u8(image), "input"), label(lid, "LiDAR intensity")]
         for lab, model in models.items():
             kw = {"lidar": lidar[None], "mask": mask[None]} if model.needs_lidar else {}
@@ -187,9 +229,11 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", default=str(REPO / "runs" / "reproduce"), help="study folder")
     p.add_argument("--only", default=",".join(STUDY), help="comma-separated study entries")
-    p.add_argument("--iters", type=int, default=500, help="training iterations per model")
-    p.add_argument("--minutes", type=float, default=7.0, help="wall-clock cap per model")
+    p.add_argument("--iters", type=int, default=1000, help="training iterations per model")
+    p.add_argument("--minutes", type=float, default=40.0, help="wall-clock cap per model")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--jobs", type=int, default=2,
+                   help="runs trained side by side (each with cpu_count // jobs threads)")
     p.add_argument("--eval-only", action="store_true", help="score finished runs, train nothing")
     p.add_argument("--figure", default=str(REPO / "docs" / "results.png"))
     p.add_argument("overrides", nargs="*", help="key=value overrides passed to every recipe")
@@ -205,8 +249,7 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"unknown study entries {unknown}; valid: {', '.join(STUDY)}")
     root = ensure_synthetic_dataset()
     if not args.eval_only:
-        for n in names:
-            train(n, out, args.iters, args.minutes, args.seed, args.overrides)
+        train_all(names, out, args.iters, args.minutes, args.seed, args.overrides, args.jobs)
     results = evaluate_all(out, root, names)
     out.mkdir(parents=True, exist_ok=True)
     (out / "results.json").write_text(json.dumps(results, indent=1, default=str))

@@ -1,15 +1,15 @@
 # Launch: python recipes/iid_li.py --config recipes/configs/iid_li_quick.yaml
-# CPU-sized preset of iid_li.yaml: small networks, 64 x 64 crops, 500 iterations (at most 7
+# CPU-sized preset of iid_li.yaml: small networks, 128 x 128 crops, bf16 on one thread, 500 iterations (at most 7
 # minutes) on the embedded synthetic dataset; every other key as in the paper's preset.
 
 iters: 500                    # training iterations, each one discriminator + one generator step (paper: 1,000,000)
 max_train_minutes: 7.0        # stop early (saving, logging, evaluating) after this much training time; null: no limit
 seed: 0                       # seeds init, data order, crops/flips and style noise: same seed, same run
 device: auto                  # auto (CUDA if available) | cpu | cuda | cuda:N; under torchrun: cuda:LOCAL_RANK
-precision: fp32               # fp32 | bf16 (torch.autocast of the forward passes; weights stay fp32)
-channels_last: false          # channels-last memory format for weights and activations
+precision: bf16               # fp32 | bf16 (torch.autocast of the forward passes; weights stay fp32); bf16 tracks fp32 here (benchmarks/RESULTS.md)
+channels_last: true           # channels-last memory format for weights and activations
 deterministic: false          # torch.use_deterministic_algorithms (bit-exact GPU reruns; slower)
-threads: 0                    # CPU threads for torch (0: torch's default)
+threads: 1                    # CPU threads for torch (0: torch's default); the small networks run 2x faster on 1 thread than on 2
 out_dir: runs                 # runs are written to <out_dir>/<recipe>-<timestamp>/
 run_dir: null                 # write the run exactly here instead (null: a new folder under out_dir)
 resume: null                  # null: new run | auto: newest run in out_dir (or run_dir) | a run dir or resume.pt
@@ -31,7 +31,7 @@ data:                         # training data
   domains: null               # unpaired samples: a folder with albedo/ and shade/, or FSVG's; null: <root>/domains
   train_split: train          # training names: <root>/splits/<train_split>.txt (absent: every image)
   test_split: test            # evaluation names: <root>/splits/<test_split>.txt
-  crop: 64                    # side of the random square crops (multiple of 4; >= 64 for 3-scale discriminators)
+  crop: 128                   # side of the random square crops (multiple of 4; >= 64 for 3-scale discriminators)
   flip: true                  # random horizontal flips
   batch_size: 1               # samples per iteration and process (paper: 1)
   num_workers: 0              # DataLoader worker processes per training process
