@@ -410,7 +410,7 @@ def run_infer(a: argparse.Namespace) -> dict:
         if a.channels_last:
             image = image.contiguous(memory_format=torch.channels_last)
 
-        def run():
+        def run(image=image, lidar=lidar, mask=mask):
             with autocast():
                 return model.decompose(image, lidar, mask)
 

@@ -46,9 +46,8 @@ def _meta_batch(crop: int):
 
 
 def _count(fn, model):
-    from torch.utils.flop_counter import FlopCounterMode
-
     from bench import _CallCounter
+    from torch.utils.flop_counter import FlopCounterMode
 
     with FlopCounterMode(display=False) as fc, _CallCounter(model) as cc:
         fn()
@@ -133,9 +132,9 @@ def reference_iteration(model, batch, style_dim: int, deduplicated: bool = False
 
 def count_recipe(recipe: str, crop: int) -> dict:
     import torch
+    from bench import _objective_factory
 
     import liet
-    from bench import _objective_factory
 
     batch = _meta_batch(crop)
     with torch.device("meta"):

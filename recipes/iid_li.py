@@ -26,7 +26,7 @@ sys.path.append(os.path.dirname(_HERE))
 # slow training down by an order of magnitude. Set before torch is imported; env wins.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from liet.train import GANTrainer, TrainConfig, parse_recipe_args, run_recipe  # noqa: E402
+from liet.train import GANRecipe, TrainConfig  # noqa: E402
 from liet.train.objectives import IIDLILossConfig, IIDLIObjective  # noqa: E402
 
 
@@ -37,31 +37,16 @@ class IIDLIRecipeConfig(TrainConfig):
     loss: IIDLILossConfig = field(default_factory=IIDLILossConfig)
 
 
-class IIDLIRecipe:
-    """Builds the IID-LI model and objective and trains them with :class:`GANTrainer`."""
+class IIDLIRecipe(GANRecipe):
+    """Trains the ``iid_li`` zoo model with :class:`IIDLIObjective` (a :class:`GANRecipe`)."""
 
-    def __init__(self, cfg: IIDLIRecipeConfig) -> None:
-        self.cfg = cfg
-        self.trainer = GANTrainer(cfg, recipe="iid_li", model_name="iid_li",
-                                  make_objective=IIDLIObjective)
-
-    def setup(self) -> None:
-        self.trainer.setup()
-
-    def train(self) -> None:
-        self.trainer.train()
-
-    def save_checkpoint(self) -> None:
-        self.trainer.save_checkpoint()
-
-    def cleanup(self) -> None:
-        self.trainer.cleanup()
+    name = model_name = "iid_li"
+    config_class = IIDLIRecipeConfig
+    objective = IIDLIObjective
+    description = "Train IID-LI (image + LiDAR intensity)."
 
 
-def main(argv: list[str] | None = None) -> int:
-    cfg, args = parse_recipe_args(IIDLIRecipeConfig, argv, prog="recipes/iid_li.py",
-                                  description="Train IID-LI (image + LiDAR intensity).")
-    return run_recipe(IIDLIRecipe(cfg), args)
+main = IIDLIRecipe.main
 
 
 if __name__ == "__main__":

@@ -30,7 +30,7 @@ sys.path.append(os.path.dirname(_HERE))
 # slow training down by an order of magnitude. Set before torch is imported; env wins.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from liet.train import GANTrainer, TrainConfig, parse_recipe_args, run_recipe  # noqa: E402
+from liet.train import GANRecipe, TrainConfig  # noqa: E402
 from liet.train.objectives import (  # noqa: E402
     LIETLossConfig,
     LIETObjective,
@@ -45,32 +45,20 @@ class LIETRecipeConfig(TrainConfig):
     loss: LIETLossConfig = field(default_factory=LIETLossConfig)
 
 
-class LIETRecipe:
-    """Builds the LIET model and objective and trains them with :class:`GANTrainer`."""
+class LIETRecipe(GANRecipe):
+    """Trains the ``liet`` zoo model with :class:`LIETObjective` (a :class:`GANRecipe`)."""
 
-    def __init__(self, cfg: LIETRecipeConfig) -> None:
-        self.cfg = cfg
-        self.trainer = GANTrainer(cfg, recipe="liet", model_name="liet",
-                                  make_objective=LIETObjective)
+    name = model_name = "liet"
+    config_class = LIETRecipeConfig
+    objective = LIETObjective
+    description = "Train LIET (image + LiDAR intensity)."
 
     def setup(self) -> None:
         check_vgg_weights(self.cfg.loss)  # fail before anything is built or written
-        self.trainer.setup()
-
-    def train(self) -> None:
-        self.trainer.train()
-
-    def save_checkpoint(self) -> None:
-        self.trainer.save_checkpoint()
-
-    def cleanup(self) -> None:
-        self.trainer.cleanup()
+        super().setup()
 
 
-def main(argv: list[str] | None = None) -> int:
-    cfg, args = parse_recipe_args(LIETRecipeConfig, argv, prog="recipes/liet.py",
-                                  description="Train LIET (image + LiDAR intensity).")
-    return run_recipe(LIETRecipe(cfg), args)
+main = LIETRecipe.main
 
 
 if __name__ == "__main__":

@@ -26,7 +26,7 @@ sys.path.append(os.path.dirname(_HERE))
 # slow training down by an order of magnitude. Set before torch is imported; env wins.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from liet.train import GANTrainer, TrainConfig, parse_recipe_args, run_recipe  # noqa: E402
+from liet.train import GANRecipe, TrainConfig  # noqa: E402
 from liet.train.objectives import USI3DLossConfig, USI3DObjective  # noqa: E402
 
 
@@ -37,31 +37,16 @@ class USI3DRecipeConfig(TrainConfig):
     loss: USI3DLossConfig = field(default_factory=USI3DLossConfig)
 
 
-class USI3DRecipe:
-    """Builds the USI3D model and objective and trains them with :class:`GANTrainer`."""
+class USI3DRecipe(GANRecipe):
+    """Trains the ``usi3d`` zoo model with :class:`USI3DObjective` (a :class:`GANRecipe`)."""
 
-    def __init__(self, cfg: USI3DRecipeConfig) -> None:
-        self.cfg = cfg
-        self.trainer = GANTrainer(cfg, recipe="usi3d", model_name="usi3d",
-                                  make_objective=USI3DObjective)
-
-    def setup(self) -> None:
-        self.trainer.setup()
-
-    def train(self) -> None:
-        self.trainer.train()
-
-    def save_checkpoint(self) -> None:
-        self.trainer.save_checkpoint()
-
-    def cleanup(self) -> None:
-        self.trainer.cleanup()
+    name = model_name = "usi3d"
+    config_class = USI3DRecipeConfig
+    objective = USI3DObjective
+    description = "Train USI3D (image only)."
 
 
-def main(argv: list[str] | None = None) -> int:
-    cfg, args = parse_recipe_args(USI3DRecipeConfig, argv, prog="recipes/usi3d.py",
-                                  description="Train USI3D (image only).")
-    return run_recipe(USI3DRecipe(cfg), args)
+main = USI3DRecipe.main
 
 
 if __name__ == "__main__":

@@ -15,7 +15,6 @@ from .config import ModelConfig
 from .intrinsic import Architecture, Domain, IntrinsicModel
 from .weights import WeightsError, load_model, save_model
 
-
 __all__ = [
     "Architecture",
     "DecompositionModel",

@@ -12,7 +12,7 @@ over this package:
 """
 
 from .config import ConfigError, DataConfig, OptimConfig, TrainConfig, load_config
-from .recipe import parse_recipe_args, run_demo, run_recipe
+from .recipe import GANRecipe, parse_recipe_args, run_demo, run_recipe
 from .trainer import GANTrainer, NonFiniteLossError
 
 __all__ = [
@@ -23,6 +23,7 @@ __all__ = [
     "OptimConfig",
     "TrainConfig",
     "load_config",
+    "GANRecipe",
     "parse_recipe_args",
     "run_demo",
     "run_recipe",

@@ -1,8 +1,8 @@
 """What the recipe scripts share besides the loop: the command line, the demo, a runner.
 
-A recipe (``recipes/<name>.py``) is a class with ``setup`` / ``train`` /
-``save_checkpoint`` / ``cleanup`` around a :class:`~liet.train.trainer.GANTrainer`, and a
-``main()`` that calls :func:`run_recipe`. The command line is::
+A recipe (``recipes/<name>.py``) is a :class:`GANRecipe`: a config class, a zoo model
+and an objective, trained by a :class:`~liet.train.trainer.GANTrainer`; its ``main()``
+parses the command line and calls :func:`run_recipe`. The command line is::
 
     python recipes/<name>.py [--config FILE.yaml] [--demo] [key=value ...]
     torchrun --nproc_per_node=N recipes/<name>.py [--config FILE.yaml] [key=value ...]
@@ -16,8 +16,9 @@ Retinex and Baseline-S, and write the decompositions of the test images into
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, ClassVar, Protocol
 
 import torch
 
@@ -26,7 +27,8 @@ from .data import resolve_data_roots
 from .distributed import barrier
 from .trainer import GANTrainer
 
-__all__ = ["RecipeLike", "parse_recipe_args", "run_demo", "run_recipe", "write_decompositions"]
+__all__ = ["GANRecipe", "RecipeLike", "parse_recipe_args", "run_demo", "run_recipe",
+           "write_decompositions"]
 
 DEMO_BASELINES = ("retinex", "baseline_s")
 #: The figures the demo prints (those present); demo/results.json has them all.
@@ -134,3 +136,51 @@ def run_recipe(recipe: RecipeLike, args: argparse.Namespace) -> int:
     finally:
         recipe.cleanup()
     return 0
+
+
+class GANRecipe:
+    """One zoo model trained with one objective by a :class:`GANTrainer` (a :class:`RecipeLike`).
+
+    Subclasses name the parts; everything else is shared::
+
+        class USI3DRecipe(GANRecipe):
+            name = model_name = "usi3d"
+            config_class = USI3DRecipeConfig        # a TrainConfig with a ``loss`` section
+            objective = USI3DObjective              # built from ``cfg.loss``
+            description = "Train USI3D (image only)."
+
+        sys.exit(USI3DRecipe.main())                # python recipes/usi3d.py [...]
+
+    Override :meth:`setup` to check things before anything is built or written (and
+    call ``super().setup()``).
+    """
+
+    name: ClassVar[str]
+    model_name: ClassVar[str]
+    config_class: ClassVar[type]
+    objective: ClassVar[Callable[[Any], Any]]
+    description: ClassVar[str] = ""
+
+    def __init__(self, cfg: Any) -> None:
+        self.cfg = cfg
+        self.trainer = GANTrainer(cfg, recipe=self.name, model_name=self.model_name,
+                                  make_objective=type(self).objective)
+
+    def setup(self) -> None:
+        self.trainer.setup()
+
+    def train(self) -> None:
+        self.trainer.train()
+
+    def save_checkpoint(self) -> None:
+        self.trainer.save_checkpoint()
+
+    def cleanup(self) -> None:
+        self.trainer.cleanup()
+
+    @classmethod
+    def main(cls, argv: list[str] | None = None) -> int:
+        """Parse ``[--config FILE] [--demo] [key=value ...]``, train; the exit status."""
+        cfg, args = parse_recipe_args(cls.config_class, argv, prog=f"recipes/{cls.name}.py",
+                                      description=cls.description)
+        return run_recipe(cls(cfg), args)

@@ -1,0 +1,76 @@
+"""benchmarks/reproduce.py (the issue-8 study driver): its study entries and its tables.
+
+Training and scoring are what the recipe and eval tests cover; here: every study entry
+is a valid, effective change of its recipe's quick preset, and the tables render.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+
+import pytest
+
+from liet.train.config import config_to_dict, load_config
+from tests.train._helpers import CONFIGS, REPO, load_recipe
+
+_CONFIG_CLASSES = {"usi3d": "USI3DRecipeConfig", "iid_li": "IIDLIRecipeConfig",
+                   "liet": "LIETRecipeConfig"}
+
+
+def _reproduce():
+    spec = importlib.util.spec_from_file_location("liet_reproduce", REPO / "benchmarks" / "reproduce.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["liet_reproduce"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+REPRODUCE = _reproduce()
+
+
+def _config(recipe: str, overrides: list[str]):
+    cls = getattr(load_recipe(recipe), _CONFIG_CLASSES[recipe])
+    return config_to_dict(load_config(cls, CONFIGS / f"{recipe}_quick.yaml", overrides))
+
+
+@pytest.mark.parametrize("name", list(REPRODUCE.STUDY))
+def test_study_entries_change_their_quick_preset(name):
+    recipe, overrides = REPRODUCE.STUDY[name]
+    base, variant = _config(recipe, []), _config(recipe, overrides)
+    if overrides:
+        assert variant != base, f"{name}: {overrides} change nothing"
+    else:
+        assert name == recipe
+
+
+def test_the_ablations_switch_what_the_tables_name():
+    liet = _config("liet", [])
+    assert liet["loss"]["aa"] > 0 and liet["loss"]["smooth"] == 0
+    assert liet["loss"]["ilc"] and liet["loss"]["instance_norm"] and liet["loss"]["grayscale"]
+    assert _config("usi3d", [])["loss"]["smooth"] > 0
+    assert _config("iid_li", [])["loss"]["smooth"] > 0
+
+
+def test_every_run_gets_the_same_budget_and_resumes(tmp_path):
+    cmds = {n: REPRODUCE._train_command(n, tmp_path / n, 123, 4.5, 7, 1, ["x=1"])
+            for n in REPRODUCE.STUDY}
+    for name, cmd in cmds.items():
+        recipe = REPRODUCE.STUDY[name][0]
+        assert cmd[1].endswith(f"recipes/{recipe}.py")
+        assert cmd[3].endswith(f"{recipe}_quick.yaml")
+        for item in ("iters=123", "max_train_minutes=4.5", "seed=7", "threads=1",
+                     "resume=auto", f"run_dir={tmp_path / name}", "x=1"):
+            assert item in cmd, (name, item)
+        assert cmd[-1] == "x=1", "extra overrides come last, so they win"
+
+
+def test_table_marks_missing_values_and_states_the_budget():
+    results = {"retinex": {"sampled/whdr": 0.15604, "all/whdr": math.nan},
+               "liet": {"sampled/whdr": 0.1, "train": {"steps": 1000, "seconds": 900.0}}}
+    text = REPRODUCE.table(results, ["retinex", "liet", "absent"])
+    lines = text.splitlines()
+    assert len(lines) == 4 and "absent" not in text
+    assert "| retinex | 0.156 | – |" in lines[2]
+    assert lines[3].startswith("| liet | 0.100 |") and lines[3].endswith("| 1000 it, 15.0 min |")
