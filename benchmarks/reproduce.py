@@ -39,6 +39,8 @@ STUDY: dict[str, tuple[str, list[str]]] = {
     "liet_smooth": ("liet", ["loss.smooth=1"]),
     "usi3d_no_smooth": ("usi3d", ["loss.smooth=0"]),
     "iid_li_no_smooth": ("iid_li", ["loss.smooth=0"]),
+    # diagnosis: IID-LI's intensity-consistency term ties gray albedo to raw LiDAR intensity
+    "iid_li_no_ic": ("iid_li", ["loss.ic=0"]),
 }
 BASELINES = ("baseline_r", "baseline_s", "retinex", "color_retinex")
 COLUMNS = [
@@ -53,14 +55,22 @@ COLUMNS = [
 
 def _train_command(name: str, run_dir: Path, iters: int, minutes: float, seed: int,
                    threads: int, extra: list[str]) -> list[str]:
+    """The recipe command line of one study entry; a key given again later (the entry's
+    overrides, then ``extra``) replaces the earlier value (recipes reject duplicate keys)."""
     recipe, overrides = STUDY[name]
+    items = [f"iters={iters}", f"max_train_minutes={minutes}", f"seed={seed}",
+             f"threads={threads}", f"run_dir={run_dir}", "progress=false", "image_every=0",
+             f"eval_every={max(1, iters // 4)}",  # a learning curve (eval/* in log.jsonl)
+             "resume=auto",  # a new run, or the interrupted one continued from its checkpoint
+             *overrides, *extra]
+    merged: dict[str, str] = {}
+    for item in items:
+        key = item.split("=", 1)[0]
+        merged.pop(key, None)
+        merged[key] = item
     return [sys.executable, str(REPO / "recipes" / f"{recipe}.py"),
             "--config", str(REPO / "recipes" / "configs" / f"{recipe}_quick.yaml"),
-            f"iters={iters}", f"max_train_minutes={minutes}", f"seed={seed}",
-            f"threads={threads}", f"run_dir={run_dir}", "progress=false", "image_every=0",
-            f"eval_every={max(1, iters // 4)}",  # a learning curve (eval/* in log.jsonl)
-            "resume=auto",  # a new run, or the interrupted one continued from its checkpoint
-            *overrides, *extra]
+            *merged.values()]
 
 
 def train_all(names: list[str], out: Path, iters: int, minutes: float, seed: int,
@@ -73,6 +83,9 @@ def train_all(names: list[str], out: Path, iters: int, minutes: float, seed: int
     A run's output goes to ``<run_dir>/train.log``; ``DONE`` marks a finished run.
     """
     threads = max(1, (os.cpu_count() or 1) // max(1, jobs))
+    for item in extra:  # an explicit threads=N override wins (it comes last on the line)
+        if item.startswith("threads="):
+            threads = int(item.split("=", 1)[1])
     queue = []
     for name in names:
         run_dir = out / "runs" / name

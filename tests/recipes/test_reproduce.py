@@ -63,7 +63,11 @@ def test_every_run_gets_the_same_budget_and_resumes(tmp_path):
         for item in ("iters=123", "max_train_minutes=4.5", "seed=7", "threads=1",
                      "resume=auto", f"run_dir={tmp_path / name}", "x=1"):
             assert item in cmd, (name, item)
-        assert cmd[-1] == "x=1", "extra overrides come last, so they win"
+        assert cmd[-1] == "x=1"
+    again = REPRODUCE._train_command("liet_no_aa", tmp_path, 10, 1, 0, 2, ["threads=1", "loss.aa=5"])
+    keys = [c.split("=", 1)[0] for c in again[4:]]
+    assert len(keys) == len(set(keys)), "recipes reject a key given twice"
+    assert "threads=1" in again and "loss.aa=5" in again and "threads=2" not in again
 
 
 def test_table_marks_missing_values_and_states_the_budget():
