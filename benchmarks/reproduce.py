@@ -187,6 +187,31 @@ def table(results: dict[str, dict], names: list[str]) -> str:
     return "\n".join(rows)
 
 
+def learning_curves(out: Path, names: list[str]) -> str:
+    """Markdown table: balanced WHDR on the test split at each evaluation of each run."""
+    curves: dict[str, dict[int, float]] = {}
+    for name in names:
+        log = out / "runs" / name / "log.jsonl"
+        if not log.is_file():
+            continue
+        for line in log.read_text().splitlines():
+            try:
+                rec = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            if "eval/sampled/whdr" in rec:
+                curves.setdefault(name, {})[rec["step"]] = rec["eval/sampled/whdr"]
+    steps = sorted({s for c in curves.values() for s in c})
+    if not steps:
+        return ""
+    rows = ["| model | " + " | ".join(f"it {s}" for s in steps) + " |",
+            "|" + "---|" * (len(steps) + 1)]
+    for name, c in curves.items():
+        rows.append(f"| {name} | " + " | ".join(f"{c[s]:.3f}" if s in c else "–" for s in steps)
+                    + " |")
+    return "\n".join(rows)
+
+
 def figure(out: Path, root: Path, path: Path, n_scenes: int = 3) -> None:
     """Input, LiDAR (cividis), and albedo / shade of USI3D, IID-LI and LIET per scene."""
     import cv2
@@ -269,7 +294,9 @@ def main(argv: list[str] | None = None) -> int:
     md = ["# Results on the embedded synthetic test split", "",
           f"Command: `python benchmarks/reproduce.py --iters {args.iters} --minutes "
           f"{args.minutes} --only {','.join(names)}`", "",
-          table(results, [*BASELINES, *names])]
+          table(results, [*BASELINES, *names]), "",
+          "Balanced WHDR during training (the learning curves):", "",
+          learning_curves(out, names)]
     (out / "results.md").write_text("\n".join(md) + "\n")
     print("\n".join(md))
     figure(out, root, Path(args.figure))

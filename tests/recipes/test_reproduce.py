@@ -78,3 +78,17 @@ def test_table_marks_missing_values_and_states_the_budget():
     assert len(lines) == 4 and "absent" not in text
     assert "| retinex | 0.156 | – |" in lines[2]
     assert lines[3].startswith("| liet | 0.100 |") and lines[3].endswith("| 1000 it, 15.0 min |")
+
+
+def test_learning_curves_read_the_runs_evaluations(tmp_path):
+    import json
+
+    run = tmp_path / "runs" / "liet"
+    run.mkdir(parents=True)
+    recs = [{"step": 10, "g/total": 1.0}, {"step": 250, "eval/sampled/whdr": 0.41},
+            {"step": 500, "eval/sampled/whdr": 0.3}]
+    (run / "log.jsonl").write_text("\n".join(json.dumps(r) for r in recs) + "\nnot json\n")
+    text = REPRODUCE.learning_curves(tmp_path, ["liet", "absent"])
+    assert text.splitlines()[0] == "| model | it 250 | it 500 |"
+    assert text.splitlines()[2] == "| liet | 0.410 | 0.300 |"
+    assert REPRODUCE.learning_curves(tmp_path, ["absent"]) == ""
