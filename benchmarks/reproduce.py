@@ -146,21 +146,40 @@ def _checkpoint(run_dir: Path) -> Path:
 
 
 def evaluate_all(out: Path, root: Path, names: list[str]) -> dict[str, dict]:
+    """Scores of the baselines and the finished runs on the test split.
+
+    Each score is cached next to what it scores (``<run>/eval_test.json``,
+    ``<out>/baselines/<name>.json``) with the checkpoint's (or the dataset's) stamp, so a
+    rerun re-scores only what changed.
+    """
     import liet
     from liet.eval import evaluate_model
 
+    dataset_stamp = json.loads((root / "VERSION.json").read_text()).get("created")
     results: dict[str, dict] = {}
     for name in [*BASELINES, *names]:
         if name in BASELINES:
-            model = liet.create_model(name)
+            cache, stamp = out / "baselines" / f"{name}.json", {"dataset": dataset_stamp}
         else:
             run_dir = out / "runs" / name
             if not (run_dir / "DONE").is_file():
                 continue
-            model = liet.load_model(_checkpoint(run_dir))
-        t0 = time.perf_counter()
-        r = evaluate_model(model, root, split="test")
-        r["eval_seconds"] = round(time.perf_counter() - t0, 1)
+            ckpt = _checkpoint(run_dir)
+            st = ckpt.stat()
+            cache = run_dir / "eval_test.json"
+            stamp = {"dataset": dataset_stamp, "checkpoint": [st.st_size, st.st_mtime_ns]}
+        r = None
+        if cache.is_file():
+            cached = json.loads(cache.read_text())
+            if cached.get("stamp") == json.loads(json.dumps(stamp)):
+                r = cached["results"]
+        if r is None:
+            model = liet.create_model(name) if name in BASELINES else liet.load_model(ckpt)
+            t0 = time.perf_counter()
+            r = evaluate_model(model, root, split="test")
+            r["eval_seconds"] = round(time.perf_counter() - t0, 1)
+            cache.parent.mkdir(parents=True, exist_ok=True)
+            cache.write_text(json.dumps({"stamp": stamp, "results": r}, default=str))
         if name not in BASELINES:
             r["train"] = json.loads((out / "runs" / name / "DONE").read_text())
         results[name] = r

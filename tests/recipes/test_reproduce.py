@@ -92,3 +92,35 @@ def test_learning_curves_read_the_runs_evaluations(tmp_path):
     assert text.splitlines()[0] == "| model | it 250 | it 500 |"
     assert text.splitlines()[2] == "| liet | 0.410 | 0.300 |"
     assert REPRODUCE.learning_curves(tmp_path, ["absent"]) == ""
+
+
+def test_scores_are_cached_until_the_checkpoint_changes(tiny_data, tmp_path, monkeypatch):
+    import json
+    import os
+
+    import liet
+    import liet.eval
+
+    calls = []
+    real = liet.eval.evaluate_model
+
+    def counting(model, root, **kw):
+        calls.append(type(model).__name__)
+        return real(model, root, **kw)
+
+    monkeypatch.setattr(liet.eval, "evaluate_model", counting)
+    run = tmp_path / "runs" / "liet"
+    (run / "checkpoints").mkdir(parents=True)
+    ckpt = run / "checkpoints" / "model.safetensors"
+    liet.save_model(liet.create_model("liet", dim=8, style_dim=4, mlp_dim=16, n_layer=3,
+                                      n_res=1, dis_dim=8), ckpt)
+    (run / "DONE").write_text(json.dumps({"steps": 3, "seconds": 1.0}))
+    first = REPRODUCE.evaluate_all(tmp_path, tiny_data, ["liet"])
+    assert len(calls) == len(REPRODUCE.BASELINES) + 1
+    assert (run / "eval_test.json").is_file() and first["liet"]["train"]["steps"] == 3
+    again = REPRODUCE.evaluate_all(tmp_path, tiny_data, ["liet"])
+    assert len(calls) == len(REPRODUCE.BASELINES) + 1, "nothing re-scored"
+    assert again["liet"]["all/whdr"] == first["liet"]["all/whdr"]
+    os.utime(ckpt, ns=(ckpt.stat().st_atime_ns, ckpt.stat().st_mtime_ns + 10**9))
+    REPRODUCE.evaluate_all(tmp_path, tiny_data, ["liet"])
+    assert len(calls) == len(REPRODUCE.BASELINES) + 2, "a new checkpoint is re-scored"
