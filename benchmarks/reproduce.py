@@ -43,6 +43,8 @@ STUDY: dict[str, tuple[str, list[str]]] = {
     "iid_li_no_ic": ("iid_li", ["loss.ic=0"]),
 }
 BASELINES = ("baseline_r", "baseline_s", "retinex", "color_retinex")
+# diagnostics: what the LiDAR says about albedo (see LidarAsAlbedo, LidarPathAlbedo)
+DIAGNOSTICS = ("lidar_as_albedo", "liet_lidar_path")
 COLUMNS = [
     ("sampled/whdr", "WHDR bal."), ("all/whdr", "WHDR all"),
     ("sampled/whdr_shadow_edge", "WHDR shadow"),
@@ -145,6 +147,52 @@ def _checkpoint(run_dir: Path) -> Path:
     raise FileNotFoundError(f"no model.safetensors under {run_dir}")
 
 
+class LidarAsAlbedo:
+    """Diagnostic "model": albedo = the LiDAR intensity, each pixel filled from its nearest
+    return (gray; shade = image / albedo). How well raw LiDAR orders the judged pairs."""
+
+    needs_lidar = True
+
+    def decompose(self, image, lidar, mask):
+        import numpy as np
+        import torch
+        from scipy.ndimage import distance_transform_edt
+
+        out = []
+        for lid, m in zip(lidar[:, 0].cpu().numpy(), mask[:, 0].cpu().numpy() > 0):
+            if not m.any():
+                out.append(np.full(lid.shape, 0.5, np.float32))
+                continue
+            _, (ii, jj) = distance_transform_edt(~m, return_indices=True)
+            out.append(np.clip(lid[ii, jj], 1e-3, 1.0))
+        albedo = torch.from_numpy(np.stack(out))[:, None].expand(-1, 3, -1, -1).contiguous()
+        return albedo, (image / albedo).clamp(0, 1)
+
+
+class LidarPathAlbedo:
+    """Diagnostic: a trained LIET's LiDAR-encoder path, ``x_RL = G_R(c_L, f_L(p_L)_R)`` and
+    ``x_SL`` -- the albedo that L_AA aligns the image path's albedo to."""
+
+    needs_lidar = True
+
+    def __init__(self, model) -> None:
+        self.model = model.eval()
+
+    def decompose(self, image, lidar, mask):
+        import torch
+        import torch.nn.functional as F
+
+        m = self.model
+        h, w = image.shape[-2:]
+        pad = (0, -w % 4, 0, -h % 4)
+        with torch.inference_mode():
+            c, p = m.encode("L", m.to_network(F.pad(lidar, pad, mode="reflect")))
+            codes = m.map_style("L", p)
+            albedo = m.from_network(m.decode("R", c, codes["R"]))[..., :h, :w]
+            shade = m.from_network(m.decode("S", c, codes["S"]))[..., :h, :w]
+        return albedo, shade
+
+
 def evaluate_all(out: Path, root: Path, names: list[str]) -> dict[str, dict]:
     """Scores of the baselines and the finished runs on the test split.
 
@@ -157,16 +205,22 @@ def evaluate_all(out: Path, root: Path, names: list[str]) -> dict[str, dict]:
 
     dataset_stamp = json.loads((root / "VERSION.json").read_text()).get("created")
     results: dict[str, dict] = {}
-    for name in [*BASELINES, *names]:
-        if name in BASELINES:
+    for name in [*BASELINES, *DIAGNOSTICS, *names]:
+        ckpt = run_dir = None
+        if name in BASELINES or name == "lidar_as_albedo":
             cache, stamp = out / "baselines" / f"{name}.json", {"dataset": dataset_stamp}
         else:
-            run_dir = out / "runs" / name
+            run_dir = out / "runs" / ("liet" if name == "liet_lidar_path" else name)
+            if name == "liet_lidar_path" and "liet" not in names:
+                continue
+            if not (run_dir / "DONE").is_file():
+                continue
             if not (run_dir / "DONE").is_file():
                 continue
             ckpt = _checkpoint(run_dir)
             st = ckpt.stat()
-            cache = run_dir / "eval_test.json"
+            cache = run_dir / ("eval_lidar_path.json" if name == "liet_lidar_path"
+                               else "eval_test.json")
             stamp = {"dataset": dataset_stamp, "checkpoint": [st.st_size, st.st_mtime_ns]}
         r = None
         if cache.is_file():
@@ -174,14 +228,21 @@ def evaluate_all(out: Path, root: Path, names: list[str]) -> dict[str, dict]:
             if cached.get("stamp") == json.loads(json.dumps(stamp)):
                 r = cached["results"]
         if r is None:
-            model = liet.create_model(name) if name in BASELINES else liet.load_model(ckpt)
+            if name in BASELINES:
+                model = liet.create_model(name)
+            elif name == "lidar_as_albedo":
+                model = LidarAsAlbedo()
+            elif name == "liet_lidar_path":
+                model = LidarPathAlbedo(liet.load_model(ckpt))
+            else:
+                model = liet.load_model(ckpt)
             t0 = time.perf_counter()
             r = evaluate_model(model, root, split="test")
             r["eval_seconds"] = round(time.perf_counter() - t0, 1)
             cache.parent.mkdir(parents=True, exist_ok=True)
             cache.write_text(json.dumps({"stamp": stamp, "results": r}, default=str))
-        if name not in BASELINES:
-            r["train"] = json.loads((out / "runs" / name / "DONE").read_text())
+        if run_dir is not None:
+            r["train"] = json.loads((run_dir / "DONE").read_text())
         results[name] = r
         print(f"[eval] {name}: WHDR bal. {r.get('sampled/whdr', float('nan')):.4f}, "
               f"all {r.get('all/whdr', float('nan')):.4f}, "
@@ -314,6 +375,8 @@ def main(argv: list[str] | None = None) -> int:
           f"Command: `python benchmarks/reproduce.py --iters {args.iters} --minutes "
           f"{args.minutes} --only {','.join(names)}`", "",
           table(results, [*BASELINES, *names]), "",
+          "Diagnostics (what the LiDAR says about albedo):", "",
+          table(results, list(DIAGNOSTICS)), "",
           "Balanced WHDR during training (the learning curves):", "",
           learning_curves(out, names)]
     (out / "results.md").write_text("\n".join(md) + "\n")

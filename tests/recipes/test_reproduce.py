@@ -116,11 +116,13 @@ def test_scores_are_cached_until_the_checkpoint_changes(tiny_data, tmp_path, mon
                                       n_res=1, dis_dim=8), ckpt)
     (run / "DONE").write_text(json.dumps({"steps": 3, "seconds": 1.0}))
     first = REPRODUCE.evaluate_all(tmp_path, tiny_data, ["liet"])
-    assert len(calls) == len(REPRODUCE.BASELINES) + 1
+    n = len(REPRODUCE.BASELINES) + len(REPRODUCE.DIAGNOSTICS) + 1
+    assert len(calls) == n
+    assert {"lidar_as_albedo", "liet_lidar_path"} <= set(first)
     assert (run / "eval_test.json").is_file() and first["liet"]["train"]["steps"] == 3
     again = REPRODUCE.evaluate_all(tmp_path, tiny_data, ["liet"])
-    assert len(calls) == len(REPRODUCE.BASELINES) + 1, "nothing re-scored"
+    assert len(calls) == n, "nothing re-scored"
     assert again["liet"]["all/whdr"] == first["liet"]["all/whdr"]
     os.utime(ckpt, ns=(ckpt.stat().st_atime_ns, ckpt.stat().st_mtime_ns + 10**9))
     REPRODUCE.evaluate_all(tmp_path, tiny_data, ["liet"])
-    assert len(calls) == len(REPRODUCE.BASELINES) + 2, "a new checkpoint is re-scored"
+    assert len(calls) == n + 2, "a new checkpoint is re-scored (the model and its LiDAR path)"
