@@ -293,7 +293,8 @@ def learning_curves(out: Path, names: list[str]) -> str:
 
 
 def figure(out: Path, root: Path, path: Path, n_scenes: int = 3) -> None:
-    """Input, LiDAR (cividis), and albedo / shade of USI3D, IID-LI and LIET per scene."""
+    """Input, LiDAR (cividis), the true albedo, and albedo / shade of USI3D, IID-LI and LIET
+    on the test scenes with the most cast shadow."""
     import cv2
     import numpy as np
     import torch
@@ -332,7 +333,9 @@ def figure(out: Path, root: Path, path: Path, n_scenes: int = 3) -> None:
         seen = cv2.dilate(mask_np.astype(np.uint8), np.ones((3, 3))) > 0
         lid = cv2.applyColorMap((grown * 255).round().astype(np.uint8), cv2.COLORMAP_CIVIDIS)
         lid[~seen] = 0
-        tiles = [label(u8(image), "input"), label(lid, "LiDAR intensity")]
+        gt = torch.from_numpy(read_image(root / "albedo" / f"{n}.png")).permute(2, 0, 1)
+        tiles = [label(u8(image), "input"), label(lid, "LiDAR intensity"),
+                 label(u8(gt), "true albedo")]
         for lab, model in models.items():
             kw = {"lidar": lidar[None], "mask": mask[None]} if model.needs_lidar else {}
             a, s = model.decompose(image[None], **kw)
