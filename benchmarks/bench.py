@@ -154,7 +154,7 @@ class RealStep:
     run directory and logging (model, objective, Adam, StepLR on the device)."""
 
     def __init__(self, recipe: str, precision: str, channels_last: bool, device: str,
-                 model_overrides: dict, fused_adam: bool = False) -> None:
+                 model_overrides: dict, unfused_adam: bool = False) -> None:
         import torch
 
         import liet
@@ -177,7 +177,11 @@ class RealStep:
         tr.g_params = [p for p in model.generator_parameters() if p.requires_grad]
         tr.d_params = [p for p in model.discriminator_parameters() if p.requires_grad]
         o = cfg.optim
-        adam = {"lr": o.lr, "betas": (o.beta1, o.beta2), "weight_decay": o.weight_decay}
+        from liet.train.trainer import _fused_adam_supported
+
+        fused = o.fused and not unfused_adam and _fused_adam_supported(dev)
+        adam = {"lr": o.lr, "betas": (o.beta1, o.beta2), "weight_decay": o.weight_decay,
+                "fused": True if fused else None}  # as GANTrainer.setup builds them
         tr.opt_g = torch.optim.Adam(tr.g_params, **adam)
         tr.opt_d = torch.optim.Adam(tr.d_params, **adam)
         tr.sched_g = torch.optim.lr_scheduler.StepLR(tr.opt_g, o.lr_step, o.lr_gamma)
@@ -186,12 +190,8 @@ class RealStep:
         self.description = (f"liet.train.GANTrainer.train_step + {make_objective.__name__}"
                             f"({type(loss_cfg).__name__} defaults"
                             f"{', vgg_pretrained=False' if recipe == 'liet' else ''})")
-        if fused_adam:  # what-if: the trainer builds torch.optim.Adam with its defaults
-            tr.opt_g = torch.optim.Adam(tr.g_params, **adam, fused=True)
-            tr.opt_d = torch.optim.Adam(tr.d_params, **adam, fused=True)
-            tr.sched_g = torch.optim.lr_scheduler.StepLR(tr.opt_g, o.lr_step, o.lr_gamma)
-            tr.sched_d = torch.optim.lr_scheduler.StepLR(tr.opt_d, o.lr_step, o.lr_gamma)
-            self.description += " [what-if: Adam(fused=True) instead of the trainer's Adam]"
+        if unfused_adam:
+            self.description += " [what-if: optim.fused=false, the per-tensor Adam loop]"
 
     def prepare(self, batch):
         import torch
@@ -334,7 +334,7 @@ def run_train(a: argparse.Namespace) -> dict:
     try:
         if a.objective == "proxy":
             raise ImportError("proxy requested")
-        step = RealStep(a.recipe, precision, a.channels_last, a.device, overrides, a.fused_adam)
+        step = RealStep(a.recipe, precision, a.channels_last, a.device, overrides, a.unfused_adam)
     except ImportError as e:
         if a.objective == "real":
             raise
@@ -466,8 +466,8 @@ def _worker_cmd(a: argparse.Namespace, kind: str) -> list[str]:
         cmd.append("--channels-last")
     if a.flops_detail:
         cmd.append("--flops-detail")
-    if a.fused_adam:
-        cmd.append("--fused-adam")
+    if a.unfused_adam:
+        cmd.append("--unfused-adam")
     if a.model:
         cmd += ["--model", a.model]
     return cmd
@@ -532,7 +532,7 @@ def run_config(a: argparse.Namespace) -> dict:
                       "channels_last": a.channels_last, "device": a.device,
                       "batch_size": a.batch_size, "iters": a.iters, "warmup": a.warmup,
                       "threads": a.threads, "objective": a.objective,
-                      "fused_adam_what_if": a.fused_adam,
+                      "unfused_adam_what_if": a.unfused_adam,
                       "omp_wait_policy": (os.environ.get("OMP_WAIT_POLICY", a.omp_wait_policy)
                                           if a.omp_wait_policy != "default" else "default"),
                       "model": json.loads(a.model) if a.model else {}}}
@@ -626,8 +626,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--omp-wait-policy", default="PASSIVE", choices=("PASSIVE", "ACTIVE", "default"),
                    help="OMP_WAIT_POLICY of the workers (an OMP_WAIT_POLICY in the environment "
                         "wins; 'default': unset)")
-    p.add_argument("--fused-adam", action="store_true",
-                   help="what-if: time the step with Adam(fused=True) (not the trainer's code)")
+    p.add_argument("--unfused-adam", action="store_true",
+                   help="what-if: the per-tensor Adam loop (optim.fused=false) instead of the "
+                        "trainer's default fused Adam")
     p.add_argument("--wait-quiet", type=float, default=0.0, metavar="SHARE",
                    help="before each worker, wait until less than SHARE (e.g. 0.1) of the "
                         "machine's CPU time is busy")

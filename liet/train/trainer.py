@@ -94,6 +94,17 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
+def _fused_adam_supported(device: torch.device) -> bool:
+    """Whether torch's fused Adam runs on ``device`` (CPU and CUDA in current torch)."""
+    try:
+        p = torch.zeros(1, device=device, requires_grad=True)
+        p.grad = torch.zeros_like(p)
+        torch.optim.Adam([p], fused=True).step()
+    except (RuntimeError, ValueError, TypeError):
+        return False
+    return True
+
+
 def _to_device(batch: dict[str, Any], device: torch.device, channels_last: bool) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for k, v in batch.items():
@@ -162,7 +173,8 @@ class GANTrainer:
         self.g_params = [p for p in model.generator_parameters() if p.requires_grad]
         self.d_params = [p for p in model.discriminator_parameters() if p.requires_grad]
         o = cfg.optim
-        adam = {"lr": o.lr, "betas": (o.beta1, o.beta2), "weight_decay": o.weight_decay}
+        adam = {"lr": o.lr, "betas": (o.beta1, o.beta2), "weight_decay": o.weight_decay,
+                "fused": True if o.fused and _fused_adam_supported(env.device) else None}
         self.opt_g = torch.optim.Adam(self.g_params, **adam)
         self.opt_d = torch.optim.Adam(self.d_params, **adam)
         self.sched_g = torch.optim.lr_scheduler.StepLR(self.opt_g, o.lr_step, o.lr_gamma)

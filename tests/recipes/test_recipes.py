@@ -195,3 +195,28 @@ def test_time_limit_stops_and_saves(tiny_data, tmp_path):
                max_train_minutes=1e-6) == 0
     assert [r["step"] for r in read_log(run_dir / "log.jsonl")] == [1]
     assert torch.load(run_dir / "checkpoints/resume.pt", weights_only=True)["step"] == 1
+
+
+@pytest.mark.parametrize("fused", [True, False])
+def test_fused_adam_is_the_default_and_can_be_switched_off(tiny_data, tmp_path, monkeypatch, fused):
+    from liet.train.trainer import GANTrainer
+
+    seen = {}
+
+    def record(self, step):
+        seen["g"] = self.opt_g.defaults.get("fused")
+        seen["d"] = self.opt_d.defaults.get("fused")
+    monkeypatch.setattr(GANTrainer, "after_step", record)
+    extra = {} if fused else {"optim.fused": False}
+    assert run("usi3d", tiny_data, tmp_path / "run", iters=1, **extra) == 0
+    assert bool(seen["g"]) is fused and bool(seen["d"]) is fused
+
+
+def test_fused_and_loop_adam_train_alike(tiny_data, tmp_path):
+    """The fused kernel changes float rounding only: the same run's losses agree."""
+    assert run("usi3d", tiny_data, tmp_path / "a", iters=3) == 0
+    assert run("usi3d", tiny_data, tmp_path / "b", iters=3, **{"optim.fused": False}) == 0
+    a, b = losses(read_log(tmp_path / "a/log.jsonl")), losses(read_log(tmp_path / "b/log.jsonl"))
+    for step in a:
+        for key, v in a[step].items():
+            assert b[step][key] == pytest.approx(v, rel=1e-3, abs=1e-6), (step, key)
