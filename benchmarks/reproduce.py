@@ -342,7 +342,7 @@ def figure(out: Path, root: Path, path: Path, n_scenes: int = 3) -> None:
             tiles += [label(u8(a[0]), f"{lab} albedo"), label(u8(s[0]), f"{lab} shade")]
         rows.append(np.hstack(tiles))
     path.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(path), np.vstack(rows))
+    cv2.imwrite(str(path), np.vstack(rows), [cv2.IMWRITE_PNG_COMPRESSION, 9])
     print(f"[figure] {path} (scenes {', '.join(chosen)})", flush=True)
 
 

@@ -19,7 +19,7 @@ Example:
     >>> load_config(TrainConfig, overrides=["optim.lrr=1"])
     Traceback (most recent call last):
     ...
-    liet.train.config.ConfigError: unknown config key 'optim.lrr' (did you mean 'optim.lr'?); valid keys under 'optim': lr, beta1, beta2, weight_decay, lr_step, lr_gamma
+    liet.train.config.ConfigError: unknown config key 'optim.lrr' (did you mean 'optim.lr'?); valid keys under 'optim': lr, beta1, beta2, weight_decay, lr_step, lr_gamma, fused
 """
 
 from __future__ import annotations
@@ -90,8 +90,8 @@ class OptimConfig:
     ``weight_decay`` is Adam's L2 term (``torch.optim.Adam(weight_decay=...)``), not AdamW.
     The learning rate is multiplied by ``lr_gamma`` every ``lr_step`` iterations (StepLR).
     ``fused``: torch's fused Adam kernel (the same update up to float rounding; on this
-    project's 2-core CPU its step over USI3D's 62M parameters takes 0.18 s instead of
-    0.65 s); ``False`` uses the per-tensor loop.
+    project's 2-core CPU a step over USI3D's 62M parameters takes 0.048 s instead of
+    0.185 s); ``False`` uses torch's default implementation.
     """
 
     lr: float = 1e-4

@@ -38,7 +38,7 @@ optim:                        # Adam for both sides (generator, discriminator); 
   weight_decay: 0.0001        # Adam's L2 weight decay (torch.optim.Adam, not AdamW)
   lr_step: 100000             # StepLR: multiply the learning rates by lr_gamma every lr_step iterations
   lr_gamma: 0.5               # StepLR factor
-  fused: true                 # torch's fused Adam kernel (same update up to rounding, ~3.5x faster step on CPU)
+  fused: true                 # torch's fused Adam kernel (same update up to rounding, ~4x faster optimiser step on CPU)
 loss:                         # term weights by term name (0 removes a term) and switches
   adv: 0.1                    # adversarial, D_R on x_RS, x_RI, x_RI~ and D_S on x_SR, x_SI, x_SI~ (gan_w)
   img: 10.0                   # within-domain reconstruction of I, R, S (recon_x_w)

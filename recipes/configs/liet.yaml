@@ -39,7 +39,7 @@ optim:                        # Adam for both sides (generator, discriminator); 
   weight_decay: 0.0001        # Adam's L2 weight decay (torch.optim.Adam, not AdamW)
   lr_step: 100000             # StepLR: multiply the learning rates by lr_gamma every lr_step iterations
   lr_gamma: 0.5               # StepLR factor
-  fused: true                 # torch's fused Adam kernel (same update up to rounding, ~3.5x faster step on CPU)
+  fused: true                 # torch's fused Adam kernel (same update up to rounding, ~4x faster optimiser step on CPU)
 loss:                         # term weights by term name (0 removes a term) and switches
   adv: 1.0                    # lambda_adv, eq. 4: D_R(x_RI, x_RL), D_S(x_SI, x_SL), D_L(x_LI), D_I(x_IL)
   img: 100.0                  # lambda_img, eq. 1: within-domain reconstruction of I, L, R, S
