@@ -43,7 +43,7 @@ STUDY: dict[str, tuple[str, list[str]]] = {
     "iid_li_no_ic": ("iid_li", ["loss.ic=0"]),
 }
 BASELINES = ("baseline_r", "baseline_s", "retinex", "color_retinex")
-# diagnostics: what the LiDAR says about albedo (see LidarAsAlbedo, LidarPathAlbedo)
+# diagnostics: what the LiDAR says about albedo (see _diagnostics)
 DIAGNOSTICS = ("lidar_as_albedo", "liet_lidar_path")
 COLUMNS = [
     ("sampled/whdr", "WHDR bal."), ("all/whdr", "WHDR all"),
@@ -147,50 +147,51 @@ def _checkpoint(run_dir: Path) -> Path:
     raise FileNotFoundError(f"no model.safetensors under {run_dir}")
 
 
-class LidarAsAlbedo:
-    """Diagnostic "model": albedo = the LiDAR intensity, each pixel filled from its nearest
-    return (gray; shade = image / albedo). How well raw LiDAR orders the judged pairs."""
+def _diagnostics():
+    """The two diagnostic "models" (built on ``DecompositionModel``, so its input checks,
+    padding and inference mode apply); imported lazily like the rest of liet here."""
+    import numpy as np
+    import torch
+    from scipy.ndimage import distance_transform_edt
 
-    needs_lidar = True
+    from liet.models.base import DecompositionModel
 
-    def decompose(self, image, lidar, mask):
-        import numpy as np
-        import torch
-        from scipy.ndimage import distance_transform_edt
+    class LidarAsAlbedo(DecompositionModel):
+        """Albedo = the LiDAR intensity, each pixel filled from its nearest return (gray;
+        shade = image / albedo): how well raw LiDAR orders the judged pairs."""
 
-        out = []
-        for lid, m in zip(lidar[:, 0].cpu().numpy(), mask[:, 0].cpu().numpy() > 0):
-            if not m.any():
-                out.append(np.full(lid.shape, 0.5, np.float32))
-                continue
-            _, (ii, jj) = distance_transform_edt(~m, return_indices=True)
-            out.append(np.clip(lid[ii, jj], 1e-3, 1.0))
-        albedo = torch.from_numpy(np.stack(out))[:, None].expand(-1, 3, -1, -1).contiguous()
-        return albedo, (image / albedo).clamp(0, 1)
+        needs_lidar = True
 
+        def _decompose(self, image, lidar, mask):
+            out = []
+            for lid, m in zip(lidar[:, 0].cpu().numpy(), mask[:, 0].cpu().numpy() > 0):
+                if not m.any():
+                    out.append(np.full(lid.shape, 0.5, np.float32))
+                    continue
+                _, (ii, jj) = distance_transform_edt(~m, return_indices=True)
+                out.append(np.clip(lid[ii, jj], 1e-3, 1.0))
+            albedo = torch.from_numpy(np.stack(out)).to(image)[:, None].expand(-1, 3, -1, -1)
+            return albedo.contiguous(), (image / albedo).clamp(0, 1)
 
-class LidarPathAlbedo:
-    """Diagnostic: a trained LIET's LiDAR-encoder path, ``x_RL = G_R(c_L, f_L(p_L)_R)`` and
-    ``x_SL`` -- the albedo that L_AA aligns the image path's albedo to."""
+    class LidarPathAlbedo(DecompositionModel):
+        """A trained LIET's LiDAR-encoder path, ``x_RL = G_R(c_L, f_L(p_L)_R)`` and ``x_SL``:
+        the albedo that L_AA aligns the image path's albedo to."""
 
-    needs_lidar = True
+        needs_lidar = True
 
-    def __init__(self, model) -> None:
-        self.model = model.eval()
+        def __init__(self, model) -> None:
+            super().__init__()
+            self.model = model
+            self.size_multiple = model.size_multiple
 
-    def decompose(self, image, lidar, mask):
-        import torch
-        import torch.nn.functional as F
-
-        m = self.model
-        h, w = image.shape[-2:]
-        pad = (0, -w % 4, 0, -h % 4)
-        with torch.inference_mode():
-            c, p = m.encode("L", m.to_network(F.pad(lidar, pad, mode="reflect")))
+        def _decompose(self, image, lidar, mask):
+            m = self.model
+            c, p = m.encode("L", m.to_network(lidar))
             codes = m.map_style("L", p)
-            albedo = m.from_network(m.decode("R", c, codes["R"]))[..., :h, :w]
-            shade = m.from_network(m.decode("S", c, codes["S"]))[..., :h, :w]
-        return albedo, shade
+            return (m.from_network(m.decode("R", c, codes["R"])),
+                    m.from_network(m.decode("S", c, codes["S"])))
+
+    return LidarAsAlbedo, LidarPathAlbedo
 
 
 def evaluate_all(out: Path, root: Path, names: list[str]) -> dict[str, dict]:
@@ -231,9 +232,9 @@ def evaluate_all(out: Path, root: Path, names: list[str]) -> dict[str, dict]:
             if name in BASELINES:
                 model = liet.create_model(name)
             elif name == "lidar_as_albedo":
-                model = LidarAsAlbedo()
+                model = _diagnostics()[0]()
             elif name == "liet_lidar_path":
-                model = LidarPathAlbedo(liet.load_model(ckpt))
+                model = _diagnostics()[1](liet.load_model(ckpt))
             else:
                 model = liet.load_model(ckpt)
             t0 = time.perf_counter()
