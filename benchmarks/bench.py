@@ -30,8 +30,7 @@ other work, spinning OpenMP threads make iterations up to 10x slower. The load a
 before and after each run is recorded, since other processes on the machine slow it down.
 
 ``LIET_BENCH_SRC=/other/checkout`` benchmarks another source tree with this script (for
-A/B comparisons). ``--objective proxy`` times ``benchmarks/_proxy.py`` instead (the model-API stand-in used
-before ``liet.train`` existed). ``--sweep`` runs the matrix recorded in RESULTS.md.
+A/B comparisons). ``--sweep`` runs the matrix recorded in RESULTS.md.
 """
 
 from __future__ import annotations
@@ -176,16 +175,10 @@ class RealStep:
         tr.objective = make_objective(loss_cfg).to(dev)
         tr.g_params = [p for p in model.generator_parameters() if p.requires_grad]
         tr.d_params = [p for p in model.discriminator_parameters() if p.requires_grad]
-        o = cfg.optim
-        from liet.train.trainer import _fused_adam_supported
+        import dataclasses
 
-        fused = o.fused and not unfused_adam and _fused_adam_supported(dev)
-        adam = {"lr": o.lr, "betas": (o.beta1, o.beta2), "weight_decay": o.weight_decay,
-                "fused": True if fused else None}  # as GANTrainer.setup builds them
-        tr.opt_g = torch.optim.Adam(tr.g_params, **adam)
-        tr.opt_d = torch.optim.Adam(tr.d_params, **adam)
-        tr.sched_g = torch.optim.lr_scheduler.StepLR(tr.opt_g, o.lr_step, o.lr_gamma)
-        tr.sched_d = torch.optim.lr_scheduler.StepLR(tr.opt_d, o.lr_step, o.lr_gamma)
+        tr.build_optimizers(dataclasses.replace(cfg.optim, fused=cfg.optim.fused and not unfused_adam),
+                            dev)
         self.trainer, self.model, self.device, self.channels_last = tr, model, dev, channels_last
         self.description = (f"liet.train.GANTrainer.train_step + {make_objective.__name__}"
                             f"({type(loss_cfg).__name__} defaults"
@@ -206,35 +199,6 @@ class RealStep:
 
     def __call__(self, batch) -> dict:
         return self.trainer.train_step(batch)
-
-
-class ProxyStep:
-    """``benchmarks/_proxy.py``: the model-API stand-in objective."""
-
-    def __init__(self, recipe: str, precision: str, channels_last: bool, device: str,
-                 model_overrides: dict) -> None:
-        import torch
-
-        import liet
-
-        sys.path.insert(0, str(HERE))
-        from _proxy import ProxyObjective
-
-        model = liet.create_model(recipe, **model_overrides).to(torch.device(device))
-        vgg = None
-        if recipe == "liet":
-            from liet.losses import PerceptualLoss
-
-            vgg = PerceptualLoss(pretrained=False)
-        self.obj = ProxyObjective(model, precision, channels_last, vgg)
-        self.model = model
-        self.description = "benchmarks/_proxy.py ProxyObjective (model API stand-in)"
-
-    def prepare(self, batch):
-        return batch
-
-    def __call__(self, batch) -> dict:
-        return self.obj.step(batch)
 
 
 def _parts(model) -> dict[str, object]:
@@ -331,15 +295,7 @@ def run_train(a: argparse.Namespace) -> dict:
     torch.manual_seed(0)
     overrides = json.loads(a.model) if a.model else {}
     precision = a.dtype
-    try:
-        if a.objective == "proxy":
-            raise ImportError("proxy requested")
-        step = RealStep(a.recipe, precision, a.channels_last, a.device, overrides, a.unfused_adam)
-    except ImportError as e:
-        if a.objective == "real":
-            raise
-        print(f"[bench] liet.train objective unavailable ({e}); using the proxy", file=sys.stderr)
-        step = ProxyStep(a.recipe, precision, a.channels_last, a.device, overrides)
+    step = RealStep(a.recipe, precision, a.channels_last, a.device, overrides, a.unfused_adam)
     batch = step.prepare(synthetic_batch(a.crop, a.batch_size))
     sync = (torch.cuda.synchronize if step.model.parameters().__next__().is_cuda
             else (lambda: None))
@@ -460,7 +416,7 @@ def _worker_cmd(a: argparse.Namespace, kind: str) -> list[str]:
     cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", kind,
            "--recipe", a.recipe, "--crop", str(a.crop), "--dtype", a.dtype, "--device", a.device,
            "--iters", str(a.iters), "--warmup", str(a.warmup), "--infer-iters",
-           str(a.infer_iters), "--threads", str(a.threads), "--objective", a.objective,
+           str(a.infer_iters), "--threads", str(a.threads),
            "--batch-size", str(a.batch_size)]
     if a.channels_last:
         cmd.append("--channels-last")
@@ -531,7 +487,7 @@ def run_config(a: argparse.Namespace) -> dict:
     res = {"config": {"recipe": a.recipe, "crop": a.crop, "dtype": a.dtype,
                       "channels_last": a.channels_last, "device": a.device,
                       "batch_size": a.batch_size, "iters": a.iters, "warmup": a.warmup,
-                      "threads": a.threads, "objective": a.objective,
+                      "threads": a.threads,
                       "unfused_adam_what_if": a.unfused_adam,
                       "omp_wait_policy": (os.environ.get("OMP_WAIT_POLICY", a.omp_wait_policy)
                                           if a.omp_wait_policy != "default" else "default"),
@@ -621,7 +577,6 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--infer-iters", type=int, default=10)
     p.add_argument("--batch-size", type=int, default=1)
     p.add_argument("--threads", type=int, default=2, help="torch.set_num_threads (0: default)")
-    p.add_argument("--objective", default="auto", choices=("auto", "real", "proxy"))
     p.add_argument("--model", default="", help="JSON overrides for liet.create_model")
     p.add_argument("--omp-wait-policy", default="PASSIVE", choices=("PASSIVE", "ACTIVE", "default"),
                    help="OMP_WAIT_POLICY of the workers (an OMP_WAIT_POLICY in the environment "

@@ -172,13 +172,7 @@ class GANTrainer:
         self.objective = self.make_objective(cfg.loss).to(env.device)  # type: ignore[attr-defined]
         self.g_params = [p for p in model.generator_parameters() if p.requires_grad]
         self.d_params = [p for p in model.discriminator_parameters() if p.requires_grad]
-        o = cfg.optim
-        adam = {"lr": o.lr, "betas": (o.beta1, o.beta2), "weight_decay": o.weight_decay,
-                "fused": True if o.fused and _fused_adam_supported(env.device) else None}
-        self.opt_g = torch.optim.Adam(self.g_params, **adam)
-        self.opt_d = torch.optim.Adam(self.d_params, **adam)
-        self.sched_g = torch.optim.lr_scheduler.StepLR(self.opt_g, o.lr_step, o.lr_gamma)
-        self.sched_d = torch.optim.lr_scheduler.StepLR(self.opt_d, o.lr_step, o.lr_gamma)
+        self.build_optimizers(cfg.optim, env.device)
 
         if resume_file is not None:
             self._load_resume(Path(str(resume_file)))
@@ -203,6 +197,16 @@ class GANTrainer:
                 f"{n_d:,} discriminator parameters | {env.world_size} process(es) on {env.device} | "
                 f"terms: {', '.join(self.objective.generator_term_names)}")
         barrier(env)
+
+    def build_optimizers(self, o: Any, device: torch.device) -> None:
+        """Adam + StepLR for ``g_params`` and ``d_params`` from an :class:`OptimConfig`
+        (fused where torch has the kernel for ``device`` and ``o.fused``)."""
+        adam = {"lr": o.lr, "betas": (o.beta1, o.beta2), "weight_decay": o.weight_decay,
+                "fused": True if o.fused and _fused_adam_supported(device) else None}
+        self.opt_g = torch.optim.Adam(self.g_params, **adam)
+        self.opt_d = torch.optim.Adam(self.d_params, **adam)
+        self.sched_g = torch.optim.lr_scheduler.StepLR(self.opt_g, o.lr_step, o.lr_gamma)
+        self.sched_d = torch.optim.lr_scheduler.StepLR(self.opt_d, o.lr_step, o.lr_gamma)
 
     def _resolve_resume(self) -> Path | None:
         cfg = self.cfg
