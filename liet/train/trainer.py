@@ -143,6 +143,7 @@ class GANTrainer:
         self.last_checkpoint: Path | None = None
         self._batch: dict[str, Any] | None = None
         self._last_eval: tuple[int, dict[str, Any]] | None = None
+        self._aa_history: list[tuple[int, float]] = []  # (step, test L_AA) of the evaluations
 
     # ================================================================ setup
     def setup(self) -> None:
@@ -347,6 +348,7 @@ class GANTrainer:
                 break
             batch = _to_device(batch, env.device, cfg.channels_last)
             self._batch = batch
+            self.objective.step = self.step  # term schedules (Objective.weight_factor)
             values = self.train_step(batch)
             self.step += 1
             stop = self._out_of_time(t0)
@@ -407,18 +409,45 @@ class GANTrainer:
                 with self._side_rng():
                     result = evaluate_model(self.model, root, split or self.cfg.data.test_split,
                                             device=self.env.device)
+                    warnings = self._lidar_path_diagnostics(result, root, split)
                 if log and self.logger is not None:
                     figures = {f"eval/{k}": float(v) for k, v in result.items()
                                if isinstance(v, (int, float)) and not isinstance(v, bool)}
                     self.logger.log(self.step, figures)
-                    whdr = {k: v for k, v in result.items() if k.split("/")[-1] == "whdr"}
+                    whdr = {k: v for k, v in result.items() if k.split("/")[-1] == "whdr"
+                            and not k.startswith("lidar_")}
                     if whdr:
                         self.logger.write(f"[{self.recipe}] step {self.step}: test " + ", ".join(
                             f"{k} {v:.4f}" for k, v in whdr.items()))
+                    for warning in warnings:
+                        self.logger.write(f"[{self.recipe}] step {self.step}: WARNING {warning}")
                 if split is None:
                     self._last_eval = (self.step, result)
         barrier(self.env)
         return result
+
+    def _lidar_path_diagnostics(self, result: dict[str, Any], root: Path,
+                                split: str | None) -> list[str]:
+        """For a model with a LiDAR path (LIET): add its diagnostics to ``result`` and return
+        the warnings (:mod:`liet.eval.lidar_path`); nothing for other models."""
+        from liet.eval.lidar_path import (
+            has_lidar_path,
+            lidar_path_diagnostics,
+            lidar_path_warnings,
+        )
+
+        if not has_lidar_path(self.model):
+            return []
+        figures = lidar_path_diagnostics(self.model, root, split or self.cfg.data.test_split,
+                                         device=self.env.device,
+                                         aa_loss=getattr(self.objective, "aa_loss", None))
+        result.update(figures)
+        history = self._aa_history
+        warnings = lidar_path_warnings(figures, history)
+        aa = figures.get("lidar_path/aa")
+        if isinstance(aa, float) and math.isfinite(aa) and (not history or history[-1][0] != self.step):
+            history.append((self.step, aa))
+        return warnings
 
     def save_checkpoint(self) -> Path | None:
         """Write ``model.safetensors`` and ``resume.pt`` (rank 0; every rank must call it)."""

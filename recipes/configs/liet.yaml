@@ -50,10 +50,14 @@ loss:                         # term weights by term name (0 removes a term) and
   phy: 10.0                   # lambda_phy, eq. 7: |x_I - x_RI * x_SI|
   aa: 100.0                   # lambda_AA, eq. 8: albedo alignment of x_RI to stop-grad x_RL (0: Table 4 w/o L_AA)
   smooth: 0.0                 # albedo smoothness (Table 3 '**' variant: 1; the paper's LIET: 0)
+  anchor: 0.0                 # LiDAR-path anchor: gray(x_RL) vs the intensity on the points (0: the paper, eqs. 1-9)
   ilc: true                   # image-LiDAR conversion paths x_LI, x_IL and their terms (false: Table 4 w/o ILC)
   instance_norm: true         # instance normalisation in L_AA (false: Table 4 w/o IN)
   grayscale: true             # gray scale in L_AA (false: Table 4 w/o gray scale)
   aa_masked_statistics: false # L_AA statistics over LiDAR pixels only (false: over the masked map, eq. 8)
+  aa_start: 0                 # iterations before L_AA is switched on (0: from the start, the paper)
+  aa_ramp: 0                  # iterations of a linear ramp of L_AA's weight after aa_start (0: none)
+  anchor_normalize: true      # the anchor compares instance-normalised maps (over the LiDAR points)
   mask_lidar: true            # L-domain terms only on observed LiDAR pixels (docs/DATA.md); false: eq. 1 literally
   gan_mode: lsgan             # lsgan (the reference's) | nsgan (eq. 4's log-likelihood form)
   kld_mode: l1_log            # l1_log (eq. 6 as written) | kl (true KL divergence)

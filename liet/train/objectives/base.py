@@ -58,6 +58,10 @@ class Objective(nn.Module):
         super().__init__()
         from liet.losses import WeightedSum
 
+        #: The training step about to run (0-based); the trainer sets it before each
+        #: iteration, so a term's weight may follow a schedule (:meth:`weight_factor`).
+        self.step = 0
+
         unknown = set(weights) - set(self.GENERATOR_TERMS)
         if unknown:  # pragma: no cover - a programming error in a subclass
             raise ValueError(f"{type(self).__name__}: weights for unknown terms {sorted(unknown)}")
@@ -66,9 +70,18 @@ class Objective(nn.Module):
         # the discriminator's adversarial loss carries the generator's adversarial weight
         self._d_sum = WeightedSum({"adv": self.weights.get("adv", 1.0)})
 
+    def weight_factor(self, term: str, step: int) -> float:
+        """The factor in [0, 1] a term's weight is multiplied by at ``step`` (a schedule).
+
+        The default is 1 for every term; a subclass overrides it, e.g. to start a term late
+        or ramp it up. A factor of 0 switches the term off at that step (not computed).
+        """
+        return 1.0
+
     def active(self, term: str) -> bool:
-        """Whether ``term`` has a non-zero weight (and is computed)."""
-        return self.weights.get(term, 0.0) != 0.0
+        """Whether ``term`` is computed at the current :attr:`step`: a non-zero weight and a
+        non-zero schedule factor."""
+        return self.weights.get(term, 0.0) != 0.0 and self.weight_factor(term, self.step) != 0.0
 
     @property
     def generator_term_names(self) -> tuple[str, ...]:
@@ -111,5 +124,12 @@ class Objective(nn.Module):
         missing = set(self.generator_term_names) - set(terms)
         if missing:  # pragma: no cover - a programming error in a subclass
             raise RuntimeError(f"{type(self).__name__} did not compute {sorted(missing)}")
-        total, logs = self._g_sum(terms)
+        factors = {k: self.weight_factor(k, self.step) for k in self._g_sum.weights}
+        if all(f == 1.0 for f in factors.values()):
+            total, logs = self._g_sum(terms)
+        else:
+            from liet.losses.weighted_sum import weighted_sum
+
+            scaled = {k: w * factors.get(k, 1.0) for k, w in self._g_sum.weights.items()}
+            total, logs = weighted_sum(scaled, terms)
         return total, self._floats(logs)

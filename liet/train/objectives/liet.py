@@ -31,6 +31,17 @@ Generator terms (eq. 9 weights):
   LiDAR mask, instance-normalised; ``instance_norm`` and ``grayscale`` switch the two
   steps off (Table 4); ``aa=0`` removes the term.
 - ``smooth`` (0 = off; Table 3's "**" variant uses 1): USI3D's albedo smoothness on x_RI.
+- ``anchor`` (0 = off, the paper): anchors the LiDAR-encoder path to its input, an
+  intensity-consistency distance between gray(x_RL) and the LiDAR intensity x_L on the
+  observed points (instance-normalised over the points with ``anchor_normalize``, the
+  default). Its gradient reaches the LiDAR path only (E_L, f_L and G_R through x_RL), never
+  the image encoders. Eqs. 1-9 leave x_RL's polarity free: the GAN terms only ask it to look
+  like an albedo, so without this term x_RL may learn an inverted intensity-to-albedo
+  mapping, which L_AA then copies into x_RI (docs/lidar_path.md).
+
+L_AA's schedule: ``aa_start`` (iterations with the term off) and ``aa_ramp`` (iterations of a
+linear ramp of its weight to ``aa`` afterwards); 0 and 0 (the paper) apply it fully from the
+first step, before the LiDAR path it aligns to has learned anything.
 
 LiDAR maps are sparse: missing pixels hold no measurement (docs/DATA.md). With
 ``mask_lidar`` (default) every L-domain term takes the mask: the L reconstruction is a
@@ -75,10 +86,14 @@ class LIETLossConfig:
     phy: float = 10.0
     aa: float = 100.0
     smooth: float = 0.0
+    anchor: float = 0.0
     ilc: bool = True
     instance_norm: bool = True
     grayscale: bool = True
     aa_masked_statistics: bool = False
+    aa_start: int = 0
+    aa_ramp: int = 0
+    anchor_normalize: bool = True
     mask_lidar: bool = True
     gan_mode: Literal["lsgan", "nsgan"] = "lsgan"
     kld_mode: Literal["l1_log", "kl"] = "l1_log"
@@ -87,6 +102,20 @@ class LIETLossConfig:
 
     def weights(self) -> dict[str, float]:
         return {k: getattr(self, k) for k in LIETObjective.GENERATOR_TERMS}
+
+    def validate(self) -> None:
+        if self.aa_start < 0 or self.aa_ramp < 0:
+            raise ValueError(f"loss.aa_start and loss.aa_ramp must be >= 0, got "
+                             f"{self.aa_start} and {self.aa_ramp}")
+
+    def aa_factor(self, step: int) -> float:
+        """L_AA's schedule: 0 before ``aa_start``, then a linear ramp to 1 over ``aa_ramp``
+        iterations (``step`` counts from 0; the paper: 1 from the start)."""
+        if step < self.aa_start:
+            return 0.0
+        if self.aa_ramp == 0:
+            return 1.0
+        return min(1.0, (step - self.aa_start + 1) / self.aa_ramp)
 
 
 def check_vgg_weights(cfg: LIETLossConfig) -> Path | None:
@@ -125,7 +154,7 @@ class LIETObjective(Objective):
         cfg: weights and switches.
     """
 
-    GENERATOR_TERMS = ("adv", "img", "sty", "cnt", "kld", "vgg", "phy", "aa", "smooth")
+    GENERATOR_TERMS = ("adv", "img", "sty", "cnt", "kld", "vgg", "phy", "aa", "smooth", "anchor")
 
     def __init__(self, cfg: LIETLossConfig | None = None) -> None:
         cfg = cfg or LIETLossConfig()
@@ -136,6 +165,7 @@ class LIETObjective(Objective):
             ContentReconstructionLoss,
             DensificationLoss,
             ImageReconstructionLoss,
+            IntensityConsistencyLoss,
             KLDLoss,
             PhysicalLoss,
             SmoothnessLoss,
@@ -154,6 +184,7 @@ class LIETObjective(Objective):
                                            grayscale=cfg.grayscale,
                                            masked_statistics=cfg.aa_masked_statistics)
         self.smooth_loss = SmoothnessLoss()
+        self.anchor_loss = IntensityConsistencyLoss(normalize=cfg.anchor_normalize)
         self.vgg_loss: nn.Module | None = None
         if self.active("vgg"):
             from liet.losses import PerceptualLoss
@@ -262,7 +293,12 @@ class LIETObjective(Objective):
             terms["aa"] = self.aa_loss(albedo_I, to01(x_RL).detach(), mask)
         if self.active("smooth"):
             terms["smooth"] = self.smooth_loss(albedo_I, image01)
+        if self.active("anchor"):
+            terms["anchor"] = self.anchor_loss(to01(x_RL), lidar01, mask)
         return terms
+
+    def weight_factor(self, term: str, step: int) -> float:
+        return self.cfg.aa_factor(step) if term == "aa" else 1.0
 
     # ----------------------------------------------------------------- visuals
     @torch.no_grad()
