@@ -1,0 +1,142 @@
+"""LIET's LiDAR-path switches: the anchor term, L_AA's schedule, and where gradients go."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import fields
+
+import pytest
+import torch
+
+import liet
+from liet.train.config import load_config
+from liet.train.objectives import LIETLossConfig, LIETObjective
+from tests.train._helpers import CONFIGS, TINY_MODEL
+
+ALL_OFF = {"adv": 0.0, "img": 0.0, "sty": 0.0, "cnt": 0.0, "kld": 0.0, "vgg": 0.0,
+           "phy": 0.0, "aa": 0.0, "smooth": 0.0, "anchor": 0.0}
+
+
+def batch(b: int = 2, size: int = 64) -> dict[str, torch.Tensor]:
+    g = torch.Generator().manual_seed(0)
+    mask = (torch.rand(b, 1, size, size, generator=g) < 0.3).float()
+    return {
+        "image": torch.rand(b, 3, size, size, generator=g),
+        "lidar": torch.rand(b, 1, size, size, generator=g) * mask,
+        "mask": mask,
+        "domain_albedo": torch.rand(b, 3, size, size, generator=g),
+        "domain_shade": torch.rand(b, 3, size, size, generator=g),
+    }
+
+
+def grads_by_part(model) -> dict[str, bool]:
+    """Part -> whether any of its parameters got a non-zero gradient."""
+    parts = {
+        "E_I": [model.domains["I"].content_encoder, model.domains["I"].style_encoder],
+        "E_L": [model.domains["L"].content_encoder, model.domains["L"].style_encoder],
+        "f_I": [model.mappings["I"]], "f_L": [model.mappings["L"]],
+        "G_R": [model.domains["R"].generator], "G_S": [model.domains["S"].generator],
+    }
+    return {name: any(p.grad is not None and p.grad.abs().sum() > 0
+                      for m in mods for p in m.parameters())
+            for name, mods in parts.items()}
+
+
+def one_term(term: str, **switches):
+    model = liet.create_model("liet", **TINY_MODEL)
+    obj = LIETObjective(LIETLossConfig(**{**ALL_OFF, term: 1.0}, vgg_pretrained=False, **switches))
+    total, logs = obj.generator_loss(model, batch())
+    assert set(logs) == {term}
+    total.backward()
+    return grads_by_part(model)
+
+
+def test_anchor_trains_the_lidar_path_only():
+    g = one_term("anchor")
+    assert g["E_L"] and g["f_L"] and g["G_R"]
+    assert not (g["E_I"] or g["f_I"] or g["G_S"])
+
+
+def test_aa_still_trains_the_image_path_only():
+    g = one_term("aa", aa_masked_statistics=True)
+    assert g["E_I"] and g["f_I"] and g["G_R"]
+    assert not (g["E_L"] or g["f_L"] or g["G_S"])
+
+
+def test_anchor_is_zero_for_a_path_that_reproduces_the_intensity():
+    obj = LIETObjective(LIETLossConfig(**{**ALL_OFF, "anchor": 1.0}, vgg_pretrained=False))
+    b = batch()
+    gray = b["lidar"].expand(-1, 3, -1, -1)
+    assert obj.anchor_loss(0.5 * gray + 0.2, b["lidar"], b["mask"]) < 1e-3
+    assert obj.anchor_loss(1 - gray, b["lidar"], b["mask"]) > 1.0  # inverted: large
+
+
+def test_aa_schedule_factor():
+    cfg = LIETLossConfig(aa_start=10, aa_ramp=4)
+    assert [cfg.aa_factor(s) for s in (0, 9, 10, 11, 13, 100)] == [0, 0, 0.25, 0.5, 1, 1]
+    assert LIETLossConfig(aa_start=3).aa_factor(2) == 0 and LIETLossConfig(aa_start=3).aa_factor(3) == 1
+    assert LIETLossConfig().aa_factor(0) == 1.0  # the paper: from the first step
+    with pytest.raises(ValueError, match="aa_start"):
+        LIETLossConfig(aa_start=-1).validate()
+
+
+def test_scheduled_aa_is_skipped_then_ramped_into_the_total():
+    model = liet.create_model("liet", **TINY_MODEL)
+    obj = LIETObjective(LIETLossConfig(vgg_pretrained=False, vgg=0.0, aa_start=5, aa_ramp=2))
+    b = batch()
+    obj.step = 4
+    total, logs = obj.generator_loss(model, b)
+    assert "aa" not in logs and "aa" not in obj.generator_term_names
+    assert total.item() == pytest.approx(sum(obj.weights[k] * v for k, v in logs.items()), rel=1e-5)
+    obj.step = 5  # first step of the ramp: half the weight
+    total, logs = obj.generator_loss(model, b)
+    assert "aa" in logs
+    expected = sum(obj.weights[k] * v * (0.5 if k == "aa" else 1.0) for k, v in logs.items())
+    assert total.item() == pytest.approx(expected, rel=1e-5)
+
+
+def test_paper_preset_is_eq9_exactly():
+    cfg = load_config(_liet_config_class(), CONFIGS / "liet.yaml")
+    paper = LIETLossConfig()
+    for f in fields(LIETLossConfig):
+        if f.name != "vgg_weights":
+            assert getattr(cfg.loss, f.name) == getattr(paper, f.name), f.name
+    assert cfg.loss.weights() == {"adv": 1.0, "img": 100.0, "sty": 10.0, "cnt": 1.0,
+                                  "kld": 1.0, "vgg": 1.0, "phy": 10.0, "aa": 100.0,
+                                  "smooth": 0.0, "anchor": 0.0}
+    assert (cfg.loss.aa_start, cfg.loss.aa_ramp, cfg.loss.aa_masked_statistics) == (0, 0, False)
+
+
+def _liet_config_class():
+    from dataclasses import dataclass, field
+
+    from liet.train import TrainConfig
+
+    @dataclass
+    class Cfg(TrainConfig):
+        loss: LIETLossConfig = field(default_factory=LIETLossConfig)
+
+    return Cfg
+
+
+def test_training_logs_lidar_path_diagnostics(tiny_data, tmp_path):
+    from liet.train import GANTrainer
+
+    cfg = load_config(_liet_config_class(), overrides=[
+        "iters=2", "device=cpu", "threads=1", "progress=false", "log_every=1", "image_every=0",
+        "eval_every=2", "save_every=0", f"run_dir={tmp_path / 'run'}", f"data.root={tiny_data}",
+        "data.crop=64", "loss.vgg=0", "loss.anchor=100", "loss.aa_start=1",
+        *[f"model.{k}={v}" for k, v in TINY_MODEL.items()]])
+    trainer = GANTrainer(cfg, "liet", "liet", LIETObjective)
+    trainer.setup()
+    try:
+        trainer.train()
+    finally:
+        trainer.cleanup()
+    records = [json.loads(line) for line in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
+    terms = [r for r in records if "g/total" in r]
+    assert "g/aa" not in terms[0] and "g/aa" in terms[1]  # aa_start=1
+    assert all("g/anchor" in r for r in terms)
+    evals = [r for r in records if "eval/lidar_path/rank_corr" in r]
+    assert len(evals) == 1 and evals[0]["step"] == 2
+    assert "eval/lidar_fill/all/whdr" in evals[0] and "eval/lidar_path/aa" in evals[0]
