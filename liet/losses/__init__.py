@@ -17,6 +17,7 @@ module                                    term
 :class:`KLDLoss`                          ``L_KLD``, eq. 6
 :class:`PhysicalLoss`                     ``L_phy``, eq. 7 (image = albedo x shade)
 :class:`AlbedoAlignmentLoss`              ``L_AA``, eq. 8
+:class:`LocalAlbedoAlignmentLoss`         ``L_AA`` on log-ratios of nearby LiDAR points only
 :class:`SmoothnessLoss`                   multi-scale albedo smoothness (USI3D, IID-LI)
 :class:`IntensityConsistencyLoss`         IID-LI gray albedo vs LiDAR intensity
 :class:`DensificationLoss`                IID-LI masked L1 on held-out LiDAR points
@@ -39,6 +40,7 @@ from liet.losses.albedo_alignment import AlbedoAlignmentLoss
 from liet.losses.densification import DensificationLoss
 from liet.losses.intensity_consistency import IntensityConsistencyLoss
 from liet.losses.kld import KLDLoss
+from liet.losses.local_albedo_alignment import LocalAlbedoAlignmentLoss
 from liet.losses.perceptual import PerceptualLoss
 from liet.losses.physical import PhysicalLoss
 from liet.losses.reconstruction import (
@@ -57,6 +59,7 @@ __all__ = [
     "ImageReconstructionLoss",
     "IntensityConsistencyLoss",
     "KLDLoss",
+    "LocalAlbedoAlignmentLoss",
     "PerceptualLoss",
     "PhysicalLoss",
     "SmoothnessLoss",

@@ -20,6 +20,7 @@ from liet.losses.albedo_alignment import albedo_alignment_loss
 from liet.losses.densification import densification_loss
 from liet.losses.intensity_consistency import intensity_consistency_loss
 from liet.losses.kld import kld_loss
+from liet.losses.local_albedo_alignment import local_albedo_alignment_loss
 from liet.losses.perceptual import perceptual_loss
 from liet.losses.physical import physical_loss
 from liet.losses.reconstruction import (
@@ -35,6 +36,7 @@ __all__ = [
     "adversarial_generator_loss",
     "adversarial_loss",
     "albedo_alignment_loss",
+    "local_albedo_alignment_loss",
     "content_reconstruction_loss",
     "densification_loss",
     "image_reconstruction_loss",

@@ -61,6 +61,9 @@ loss:                         # term weights by term name (0 removes a term) and
   instance_norm: true         # instance normalisation in L_AA (false: Table 4 w/o IN)
   grayscale: true             # gray scale in L_AA (false: Table 4 w/o gray scale)
   aa_masked_statistics: false # L_AA statistics over LiDAR pixels only (false: over the masked map, eq. 8)
+  aa_mode: eq8                # L_AA's form: eq8 (the paper) | ratio | flat (log-ratios of nearby points only)
+  aa_radius: 3                # ratio / flat: largest pixel offset of a point pair
+  aa_sigma: 0.1               # flat: log-contrast below which x_RL counts as flat
   aa_start: 0                 # iterations before L_AA is switched on (0: from the start, the paper)
   aa_ramp: 0                  # iterations of a linear ramp of L_AA's weight after aa_start (0: none)
   anchor_normalize: true      # the anchor compares instance-normalised maps (over the LiDAR points)

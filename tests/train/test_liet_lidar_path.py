@@ -140,3 +140,10 @@ def test_training_logs_lidar_path_diagnostics(tiny_data, tmp_path):
     evals = [r for r in records if "eval/lidar_path/rank_corr" in r]
     assert len(evals) == 1 and evals[0]["step"] == 2
     assert "eval/lidar_fill/all/whdr" in evals[0] and "eval/lidar_path/aa" in evals[0]
+
+
+@pytest.mark.parametrize("mode", ["ratio", "flat"])
+def test_local_aa_modes_train_the_image_path_only(mode):
+    g = one_term("aa", aa_mode=mode)
+    assert g["E_I"] and g["f_I"] and g["G_R"]
+    assert not (g["E_L"] or g["f_L"])

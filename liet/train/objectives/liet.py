@@ -39,6 +39,12 @@ Generator terms (eq. 9 weights):
   like an albedo, so without this term x_RL may learn an inverted intensity-to-albedo
   mapping, which L_AA then copies into x_RI (docs/lidar_path.md).
 
+L_AA's form, ``aa_mode``: ``eq8`` (the paper: instance-normalised maps on the LiDAR points,
+statistics over the whole masked map or, with ``aa_masked_statistics``, over the points), or
+the local forms of :class:`liet.losses.LocalAlbedoAlignmentLoss` on the log-ratios between
+points at most ``aa_radius`` pixels apart: ``ratio`` (match x_RL's local contrasts) and
+``flat`` (flat where x_RL is flat, within ``aa_sigma`` in log; material edges left alone).
+
 L_AA's schedule: ``aa_start`` (iterations with the term off) and ``aa_ramp`` (iterations of a
 linear ramp of its weight to ``aa`` afterwards); 0 and 0 (the paper) apply it fully from the
 first step, before the LiDAR path it aligns to has learned anything.
@@ -91,6 +97,9 @@ class LIETLossConfig:
     instance_norm: bool = True
     grayscale: bool = True
     aa_masked_statistics: bool = False
+    aa_mode: Literal["eq8", "ratio", "flat"] = "eq8"
+    aa_radius: int = 3
+    aa_sigma: float = 0.1
     aa_start: int = 0
     aa_ramp: int = 0
     anchor_normalize: bool = True
@@ -104,6 +113,9 @@ class LIETLossConfig:
         return {k: getattr(self, k) for k in LIETObjective.GENERATOR_TERMS}
 
     def validate(self) -> None:
+        if self.aa_radius < 1 or not self.aa_sigma > 0:
+            raise ValueError(f"loss.aa_radius must be >= 1 and loss.aa_sigma > 0, got "
+                             f"{self.aa_radius} and {self.aa_sigma}")
         if self.aa_start < 0 or self.aa_ramp < 0:
             raise ValueError(f"loss.aa_start and loss.aa_ramp must be >= 0, got "
                              f"{self.aa_start} and {self.aa_ramp}")
@@ -167,6 +179,7 @@ class LIETObjective(Objective):
             ImageReconstructionLoss,
             IntensityConsistencyLoss,
             KLDLoss,
+            LocalAlbedoAlignmentLoss,
             PhysicalLoss,
             SmoothnessLoss,
             StyleReconstructionLoss,
@@ -180,9 +193,14 @@ class LIETObjective(Objective):
         self.cnt_loss = ContentReconstructionLoss()
         self.kld_loss = KLDLoss(cfg.kld_mode)
         self.phy_loss = PhysicalLoss()
-        self.aa_loss = AlbedoAlignmentLoss(instance_norm=cfg.instance_norm,
-                                           grayscale=cfg.grayscale,
-                                           masked_statistics=cfg.aa_masked_statistics)
+        self.aa_loss: nn.Module
+        if cfg.aa_mode == "eq8":
+            self.aa_loss = AlbedoAlignmentLoss(instance_norm=cfg.instance_norm,
+                                               grayscale=cfg.grayscale,
+                                               masked_statistics=cfg.aa_masked_statistics)
+        else:
+            self.aa_loss = LocalAlbedoAlignmentLoss(mode=cfg.aa_mode, radius=cfg.aa_radius,
+                                                    sigma=cfg.aa_sigma, grayscale=cfg.grayscale)
         self.smooth_loss = SmoothnessLoss()
         self.anchor_loss = IntensityConsistencyLoss(normalize=cfg.anchor_normalize)
         self.vgg_loss: nn.Module | None = None
