@@ -27,8 +27,8 @@ def test_offsets_cover_each_pair_once():
 def test_ratio_matches_a_hand_count():
     # 1 x 2 map, one pair (0, 1): |log(a0/a1) - log(l0/l1)|
     a = torch.tensor([[[[0.5, 0.25]]]])
-    l = torch.tensor([[[[0.4, 0.4]]]])
-    loss = local_albedo_alignment_loss(a, l, torch.ones(1, 1, 1, 2), mode="ratio", radius=1)
+    lid = torch.tensor([[[[0.4, 0.4]]]])
+    loss = local_albedo_alignment_loss(a, lid, torch.ones(1, 1, 1, 2), mode="ratio", radius=1)
     assert loss.item() == pytest.approx(abs(torch.log(torch.tensor(2.0)).item()))
 
 
