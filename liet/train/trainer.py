@@ -144,6 +144,8 @@ class GANTrainer:
         self._batch: dict[str, Any] | None = None
         self._last_eval: tuple[int, dict[str, Any]] | None = None
         self._aa_history: list[tuple[int, float]] = []  # (step, test L_AA) of the evaluations
+        self._rank_corrs: list[float] = []  # diag/rank_corr of the logged steps
+        self._warned_inverted = False
 
     # ================================================================ setup
     def setup(self) -> None:
@@ -357,6 +359,8 @@ class GANTrainer:
             # checkpoint redoes the whole step, one killed after it has all of it
             if self._due(cfg.log_every, last):
                 values["time/it_s"] = (time.perf_counter() - t0) / max(1, self.step - n0)
+                values.update({f"diag/{k}": v for k, v in self.objective.step_diagnostics().items()})
+                self._watch_rank_corr(values.get("diag/rank_corr"))
                 self.logger.log(self.step, values)
             self.logger.progress(self.step, {"g": values["g/total"], "d": values["d/total"]})
             if env.is_main and cfg.image_every > 0 and self._due(cfg.image_every, last):
@@ -372,6 +376,25 @@ class GANTrainer:
                                   "with resume=auto to continue)")
                 break
         self.logger.close_progress()
+
+    def _watch_rank_corr(self, corr: float | None, window: int = 10) -> None:
+        """Warn once when the LiDAR path's batch rank correlation (``diag/rank_corr``),
+        averaged over the last ``window`` logged steps, says it is inverted: visible within
+        minutes, long before the first test evaluation."""
+        from liet.eval.lidar_path import INVERTED_BELOW
+
+        if corr is None or not math.isfinite(corr) or self._warned_inverted:
+            return
+        self._rank_corrs.append(corr)
+        recent = self._rank_corrs[-window:]
+        if len(recent) == window and sum(recent) / window < INVERTED_BELOW:
+            self._warned_inverted = True
+            if self.logger is not None:
+                self.logger.write(
+                    f"[{self.recipe}] step {self.step}: WARNING inverted LiDAR path: gray x_RL "
+                    f"ranks against the LiDAR intensity on the training batches (diag/rank_corr "
+                    f"{sum(recent) / window:+.2f} over the last {window} logs); L_AA copies the "
+                    "inversion into the albedo (anchor the path: loss.anchor)")
 
     def after_step(self, step: int) -> None:
         """Called after every completed iteration (a hook for subclasses and tests)."""

@@ -147,3 +147,35 @@ def test_local_aa_modes_train_the_image_path_only(mode):
     g = one_term("aa", aa_mode=mode)
     assert g["E_I"] and g["f_I"] and g["G_R"]
     assert not (g["E_L"] or g["f_L"])
+
+
+def test_step_diagnostics_and_the_early_inversion_warning(tiny_data, tmp_path, monkeypatch):
+    """An inverted LiDAR path shows in diag/rank_corr and one warning line within 10 logs."""
+    from liet.train import GANTrainer
+
+    original = LIETObjective.generator_terms
+
+    def inverted_last(self, model, batch):
+        terms = original(self, model, batch)
+        x_rl, lidar, mask = self._last_lidar_path
+        self._last_lidar_path = ((1 - lidar).expand_as(x_rl), lidar, mask)  # a perfect inversion
+        return terms
+
+    monkeypatch.setattr(LIETObjective, "generator_terms", inverted_last)
+    cfg = load_config(_liet_config_class(), overrides=[
+        "iters=10", "device=cpu", "threads=1", "progress=false", "log_every=1", "image_every=0",
+        "eval_every=0", "save_every=0", f"run_dir={tmp_path / 'run'}", f"data.root={tiny_data}",
+        "data.crop=64", "loss.vgg=0", *[f"model.{k}={v}" for k, v in TINY_MODEL.items()]])
+    lines = []
+    trainer = GANTrainer(cfg, "liet", "liet", LIETObjective)
+    trainer.setup()
+    monkeypatch.setattr(trainer.logger, "write", lines.append)
+    try:
+        trainer.train()
+    finally:
+        trainer.cleanup()
+    records = [json.loads(x) for x in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
+    corrs = [r["diag/rank_corr"] for r in records if "diag/rank_corr" in r]
+    assert len(corrs) == 10 and all(c == pytest.approx(-1.0) for c in corrs)
+    warnings = [x for x in lines if "WARNING inverted LiDAR path" in x]
+    assert len(warnings) == 1 and "step 10" in warnings[0] and "diag/rank_corr -1.00" in warnings[0]

@@ -105,6 +105,11 @@ class Objective(nn.Module):
         """``(panels, masks)`` for the PNG grids: name -> (B, C, H, W) in [0, 1]."""
         raise NotImplementedError
 
+    def step_diagnostics(self) -> dict[str, float]:
+        """Cheap figures of the last generator step that are not loss terms (logged with
+        the terms as ``diag/<name>``); none by default."""
+        return {}
+
     # ----------------------------------------------------------------- losses
     @staticmethod
     def _floats(logs: dict[str, Tensor]) -> dict[str, float]:

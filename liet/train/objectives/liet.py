@@ -313,7 +313,25 @@ class LIETObjective(Objective):
             terms["smooth"] = self.smooth_loss(albedo_I, image01)
         if self.active("anchor"):
             terms["anchor"] = self.anchor_loss(to01(x_RL), lidar01, mask)
+        self._last_lidar_path = (to01(x_RL).detach(), lidar01, mask)
         return terms
+
+    def step_diagnostics(self) -> dict[str, float]:
+        """``rank_corr``: the rank correlation of gray x_RL with the LiDAR intensity on the
+        observed points of the last generator step's batch (mean over its samples); < 0 is
+        an inverted LiDAR path (:mod:`liet.eval.lidar_path`)."""
+        last = getattr(self, "_last_lidar_path", None)
+        if last is None:
+            return {}
+        import kornia
+
+        from liet.eval.lidar_path import rank_correlation
+
+        x_rl, lidar, mask = last
+        gray = kornia.color.rgb_to_grayscale(x_rl.float())
+        corr = [rank_correlation(g[0], lid[0], m[0]) for g, lid, m in zip(gray, lidar, mask)]
+        corr = [c for c in corr if c == c]
+        return {"rank_corr": sum(corr) / len(corr)} if corr else {}
 
     def weight_factor(self, term: str, step: int) -> float:
         return self.cfg.aa_factor(step) if term == "aa" else 1.0
