@@ -33,9 +33,11 @@ import torch
 from torch import Tensor, nn
 
 from liet.losses._utils import (
+    Reduction,
     check_batch_spatial,
     check_mask,
     check_same_shape,
+    check_reduction,
     check_shape,
 )
 
@@ -76,6 +78,7 @@ def local_albedo_alignment_loss(
     sigma: float = 0.1,
     grayscale: bool = True,
     eps: float = 1e-3,
+    reduction: Reduction = "mean",
 ) -> Tensor:
     r"""Local albedo alignment (see the module docstring).
 
@@ -90,9 +93,12 @@ def local_albedo_alignment_loss(
         sigma: log-ratio scale of the ``"flat"`` weights (0.1 = about a 10 % contrast).
         grayscale: compare BT.601 gray levels; ``False`` compares each channel.
         eps: albedos are clamped to ``[eps, 1]`` before the logarithm.
+        reduction: ``"mean"`` (default; the weighted mean over the pairs) | ``"sum"`` (the
+            weighted sum) | ``"none"`` (a ``(B, C', H, W)`` map holding, at each point ``p``,
+            the weighted distances of its pairs ``(p, p + offset)``; ``C'`` = 1 in gray).
 
     Returns:
-        A scalar; 0 (with a zero gradient) when no pair of points exists.
+        A scalar (or the map); 0 (with a zero gradient) when no pair of points exists.
 
     Raises:
         ValueError: on the shapes of :func:`~liet.losses.albedo_alignment_loss`, an unknown
@@ -112,6 +118,7 @@ def local_albedo_alignment_loss(
     """
     if mode not in ("ratio", "flat"):
         raise ValueError(f"mode must be 'ratio' or 'flat', got {mode!r}")
+    check_reduction(reduction)
     for name, v in (("sigma", sigma), ("eps", eps)):
         if not v > 0:
             raise ValueError(f"{name} must be positive, got {v}")
@@ -133,6 +140,7 @@ def local_albedo_alignment_loss(
     m = mask.to(log_i.dtype)
     num = log_i.new_zeros(())
     den = log_i.new_zeros(())
+    per_point = torch.zeros_like(log_i) if reduction == "none" else None
     for dy, dx in offsets:
         ia, ib = _pair_views(log_i, dy, dx)
         la, lb = _pair_views(log_l, dy, dx)
@@ -141,12 +149,17 @@ def local_albedo_alignment_loss(
         d_i, d_l = ia - ib, la - lb
         if mode == "ratio":
             weight = both.expand_as(d_i)
-            num = num + (weight * (d_i - d_l).abs()).sum()
+            dist = weight * (d_i - d_l).abs()
         else:
             weight = both * torch.exp(-(d_l / sigma) ** 2)
-            num = num + (weight * d_i.abs()).sum()
+            dist = weight * d_i.abs()
+        num = num + dist.sum()
         den = den + weight.sum()
-    return num / den.clamp_min(1e-12)
+        if per_point is not None:
+            _pair_views(per_point, dy, dx)[0].add_(dist)
+    if per_point is not None:
+        return per_point
+    return num if reduction == "sum" else num / den.clamp_min(1e-12)
 
 
 class LocalAlbedoAlignmentLoss(nn.Module):
@@ -165,8 +178,10 @@ class LocalAlbedoAlignmentLoss(nn.Module):
     """
 
     def __init__(self, mode: LocalMode = "flat", radius: int = 3, sigma: float = 0.1,
-                 grayscale: bool = True, eps: float = 1e-3) -> None:
+                 grayscale: bool = True, eps: float = 1e-3, reduction: Reduction = "mean") -> None:
         super().__init__()
+        check_reduction(reduction)
+        self.reduction = reduction
         if mode not in ("ratio", "flat"):
             raise ValueError(f"mode must be 'ratio' or 'flat', got {mode!r}")
         neighbour_offsets(radius)  # checks it
@@ -179,8 +194,8 @@ class LocalAlbedoAlignmentLoss(nn.Module):
     def forward(self, albedo_from_image: Tensor, albedo_from_lidar: Tensor, mask: Tensor) -> Tensor:
         return local_albedo_alignment_loss(albedo_from_image, albedo_from_lidar, mask,
                                            self.mode, self.radius, self.sigma,
-                                           self.grayscale, self.eps)
+                                           self.grayscale, self.eps, self.reduction)
 
     def extra_repr(self) -> str:
         return (f"mode={self.mode!r}, radius={self.radius}, sigma={self.sigma}, "
-                f"grayscale={self.grayscale}, eps={self.eps}")
+                f"grayscale={self.grayscale}, eps={self.eps}, reduction={self.reduction!r}")

@@ -105,3 +105,17 @@ def test_module_equals_function_and_rejects_bad_input():
         local_albedo_alignment_loss(x_ri, torch.rand(2, 3, 4, 4), mask)
     with pytest.raises(ValueError, match="mask"):
         local_albedo_alignment_loss(x_ri, x_rl, torch.ones(2, 2, 8, 8))
+
+
+def test_reductions_agree():
+    g = torch.Generator().manual_seed(3)
+    x_ri, x_rl = torch.rand(2, 3, 9, 9, generator=g), torch.rand(2, 3, 9, 9, generator=g)
+    mask = torch.rand(2, 1, 9, 9, generator=g) > 0.4
+    for mode in ("ratio", "flat"):
+        total = local_albedo_alignment_loss(x_ri, x_rl, mask, mode=mode, reduction="sum")
+        per_point = local_albedo_alignment_loss(x_ri, x_rl, mask, mode=mode, reduction="none")
+        assert per_point.shape == (2, 1, 9, 9)
+        assert per_point.sum().item() == pytest.approx(total.item(), rel=1e-5)
+        assert (per_point[~mask] == 0).all()  # only observed points start a pair
+    with pytest.raises(ValueError, match="reduction"):
+        local_albedo_alignment_loss(x_ri, x_rl, mask, reduction="max")

@@ -20,6 +20,8 @@ MODULES = [
     "ImageReconstructionLoss",
     "IntensityConsistencyLoss",
     "KLDLoss",
+    "LocalAlbedoAlignmentLoss",
+    "MaskedL1Loss",
     "PerceptualLoss",
     "PhysicalLoss",
     "SmoothnessLoss",

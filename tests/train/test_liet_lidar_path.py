@@ -9,7 +9,7 @@ import pytest
 import torch
 
 import liet
-from liet.train.config import load_config
+from liet.train import GANTrainer, get_method
 from liet.train.objectives import LIETLossConfig, LIETObjective
 from tests.train._helpers import CONFIGS, TINY_MODEL
 
@@ -96,7 +96,7 @@ def test_scheduled_aa_is_skipped_then_ramped_into_the_total():
 
 
 def test_paper_preset_is_eq9_exactly():
-    cfg = load_config(_liet_config_class(), CONFIGS / "liet.yaml")
+    cfg = get_method("liet").load_config(CONFIGS / "liet.yaml")
     paper = LIETLossConfig()
     for f in fields(LIETLossConfig):
         if f.name != "vgg_weights":
@@ -107,27 +107,13 @@ def test_paper_preset_is_eq9_exactly():
     assert (cfg.loss.aa_start, cfg.loss.aa_ramp, cfg.loss.aa_masked_statistics) == (0, 0, False)
 
 
-def _liet_config_class():
-    from dataclasses import dataclass, field
-
-    from liet.train import TrainConfig
-
-    @dataclass
-    class Cfg(TrainConfig):
-        loss: LIETLossConfig = field(default_factory=LIETLossConfig)
-
-    return Cfg
-
-
 def test_training_logs_lidar_path_diagnostics(tiny_data, tmp_path):
-    from liet.train import GANTrainer
-
-    cfg = load_config(_liet_config_class(), overrides=[
+    cfg = get_method("liet").load_config(overrides=[
         "iters=2", "device=cpu", "threads=1", "progress=false", "log_every=1", "image_every=0",
         "eval_every=2", "save_every=0", f"run_dir={tmp_path / 'run'}", f"data.root={tiny_data}",
         "data.crop=64", "loss.vgg=0", "loss.anchor=100", "loss.aa_start=1",
         *[f"model.{k}={v}" for k, v in TINY_MODEL.items()]])
-    trainer = GANTrainer(cfg, "liet", "liet", LIETObjective)
+    trainer = GANTrainer(cfg, get_method("liet"))
     trainer.setup()
     try:
         trainer.train()
@@ -151,8 +137,6 @@ def test_local_aa_modes_train_the_image_path_only(mode):
 
 def test_step_diagnostics_and_the_early_inversion_warning(tiny_data, tmp_path, monkeypatch):
     """An inverted LiDAR path shows in diag/rank_corr and one warning line within 10 logs."""
-    from liet.train import GANTrainer
-
     original = LIETObjective.generator_terms
 
     def inverted_last(self, model, batch):
@@ -162,12 +146,12 @@ def test_step_diagnostics_and_the_early_inversion_warning(tiny_data, tmp_path, m
         return terms
 
     monkeypatch.setattr(LIETObjective, "generator_terms", inverted_last)
-    cfg = load_config(_liet_config_class(), overrides=[
+    cfg = get_method("liet").load_config(overrides=[
         "iters=10", "device=cpu", "threads=1", "progress=false", "log_every=1", "image_every=0",
         "eval_every=0", "save_every=0", f"run_dir={tmp_path / 'run'}", f"data.root={tiny_data}",
         "data.crop=64", "loss.vgg=0", *[f"model.{k}={v}" for k, v in TINY_MODEL.items()]])
     lines = []
-    trainer = GANTrainer(cfg, "liet", "liet", LIETObjective)
+    trainer = GANTrainer(cfg, get_method("liet"))
     trainer.setup()
     monkeypatch.setattr(trainer.logger, "write", lines.append)
     try:
