@@ -72,6 +72,11 @@ class DataConfig:
     Attributes:
         root: paired dataset root in the layout of docs/data.md; ``None``: the embedded
             synthetic dataset (generated once by ``liet.data.ensure_synthetic_dataset``).
+        lidar: the LiDAR sensor mode of the embedded synthetic dataset (``root=None``):
+            ``intensity`` (raw returns with range and incidence falloff, the default),
+            ``reflectivity`` (calibrated near-infrared reflectance) or ``ideal`` (the gray
+            visible albedo at the LiDAR points: a control, not a sensor); docs/data.md.
+            Ignored when ``root`` is given.
         domains: the unpaired albedo and shade samples: a folder holding ``albedo/`` and
             ``shade/``, or FSVG's layout (``liet.data.domain_dataset``); ``None``:
             ``<root>/domains`` (where the synthetic set keeps them).
@@ -85,6 +90,7 @@ class DataConfig:
     """
 
     root: str | None = None
+    lidar: Literal["intensity", "reflectivity", "ideal"] = "intensity"
     domains: str | None = None
     train_split: str = "train"
     test_split: str = "test"

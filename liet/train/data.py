@@ -72,7 +72,7 @@ def resolve_data_roots(cfg: DataConfig) -> tuple[Path, Path]:
     folder holds them in the synthetic dataset.
     """
     if cfg.root is None:
-        root = Path(ensure_synthetic_dataset())
+        root = Path(ensure_synthetic_dataset(lidar=cfg.lidar))
     else:
         root = Path(cfg.root).expanduser()
     domains = Path(cfg.domains).expanduser() if cfg.domains is not None else root

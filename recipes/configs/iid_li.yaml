@@ -48,6 +48,7 @@ model:                        # the networks: a part per slot and the parts' key
   densifier_width: 32         # channels of the densification U-Net's first level
 data:                         # training data
   root: null                  # paired image + LiDAR dataset (docs/data.md layout); null: the embedded synthetic set
+  lidar: intensity            # LiDAR of the embedded set: intensity (raw) | reflectivity | ideal (gray albedo: a control); docs/data.md
   domains: null               # unpaired samples: a folder with albedo/ and shade/, or FSVG's; null: <root>/domains
   train_split: train          # training names: <root>/splits/<train_split>.txt (absent: every image)
   test_split: test            # evaluation names: <root>/splits/<test_split>.txt

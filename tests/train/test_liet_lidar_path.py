@@ -163,3 +163,21 @@ def test_step_diagnostics_and_the_early_inversion_warning(tiny_data, tmp_path, m
     assert len(corrs) == 10 and all(c == pytest.approx(-1.0) for c in corrs)
     warnings = [x for x in lines if "WARNING inverted LiDAR path" in x]
     assert len(warnings) == 1 and "step 10" in warnings[0] and "diag/rank_corr -1.00" in warnings[0]
+
+
+def test_data_lidar_selects_the_embedded_sensor_mode(monkeypatch, tmp_path):
+    from liet.data.synthetic.sensor import LIDAR_MODES
+    from liet.train import data as train_data
+    from liet.train.config import ConfigError, DataConfig
+
+    seen = []
+    monkeypatch.setattr(train_data, "ensure_synthetic_dataset",
+                        lambda **kw: seen.append(kw["lidar"]) or tmp_path)
+    for mode in LIDAR_MODES:
+        root, domains = train_data.resolve_data_roots(DataConfig(lidar=mode))
+        assert root == domains == tmp_path
+    assert seen == list(LIDAR_MODES)
+    assert train_data.resolve_data_roots(DataConfig(root=str(tmp_path), lidar="ideal"))[0] == tmp_path
+    assert seen == list(LIDAR_MODES)  # a given root is used as it is
+    with pytest.raises(ConfigError, match="data.lidar"):
+        get_method("usi3d").load_config(overrides=["data.lidar=perfect"])
