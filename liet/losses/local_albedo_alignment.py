@@ -36,8 +36,8 @@ from liet.losses._utils import (
     Reduction,
     check_batch_spatial,
     check_mask,
-    check_same_shape,
     check_reduction,
+    check_same_shape,
     check_shape,
 )
 
