@@ -226,7 +226,7 @@ def lidar_path_diagnostics(
 
 
 def _balanced_whdr(figures: Mapping[str, Any], prefix: str) -> float | None:
-    for key in (f"{prefix}balanced/whdr", f"{prefix}sampled/whdr", f"{prefix}whdr"):
+    for key in (f"{prefix}balanced/whdr", f"{prefix}whdr"):
         v = figures.get(key)
         if isinstance(v, (int, float)) and not math.isnan(v):
             return float(v)

@@ -120,7 +120,7 @@ def test_warnings_name_the_figure():
     assert len(w) == 1 and "uninformative" in w[0] and "rank_corr +0.05" in w[0]
     w = lidar_path_warnings({"lidar_path/rank_corr": -0.6})
     assert len(w) == 1 and "inverted" in w[0] and "loss.anchor" in w[0]
-    w = lidar_path_warnings({"lidar_fill/balanced/whdr": 0.57, "lidar_path/sampled/whdr": 0.65})
+    w = lidar_path_warnings({"lidar_fill/balanced/whdr": 0.57, "lidar_path/balanced/whdr": 0.65})
     assert len(w) == 2 and "0.650" in w[0] and "0.570" in w[1]
     hist = [(250, 0.10), (500, 0.09)]
     assert lidar_path_warnings({"lidar_path/aa": 0.08}, hist) == []
