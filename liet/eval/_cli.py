@@ -19,6 +19,7 @@ from liet.cli import add_plugin_option, add_threads_option
 from liet.data.errors import DatasetError
 from liet.data.judgments import JudgmentFormatError
 from liet.eval.evaluate import NothingToScoreError, evaluate_model, list_split
+from liet.eval.lidar_path import has_lidar_path, lidar_path_diagnostics, lidar_path_warnings
 from liet.eval.report import format_table, write_csv, write_json
 from liet.runtime import resolve_device
 
@@ -228,6 +229,14 @@ def _run(args: argparse.Namespace) -> int:
             first = (str(e).strip().splitlines() or [type(e).__name__])[0]
             _err(f"{row}: {first}")
             return 2
+        if has_lidar_path(model) and (Path(args.data) / "lidar").is_dir():
+            # LIET: what its LiDAR path says, and warnings if it is inverted or uninformative
+            results[row].update(lidar_path_diagnostics(
+                model, args.data, args.split, device=device, judgments=args.judgments,
+                encoding=args.encoding, delta=args.delta,
+                reference_size=tuple(args.reference_size) if args.reference_size else "auto"))
+            for warning in lidar_path_warnings(results[row]):
+                print(f"{_PROG}: {row}: warning: {warning}", file=sys.stderr)
         missing = {k: v for k, v in results[row].items() if k.endswith("missing") and v}
         if missing:
             print(f"{_PROG}: {row}: images without prediction: {missing}", file=sys.stderr)

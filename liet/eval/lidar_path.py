@@ -168,6 +168,7 @@ def lidar_path_diagnostics(
     device: str | torch.device = "cpu",
     aa_loss: nn.Module | None = None,
     fill: bool = True,
+    **eval_options: Any,
 ) -> dict[str, Any]:
     """The LiDAR-path figures of the module docstring for ``model`` on ``root``'s ``split``.
 
@@ -181,6 +182,8 @@ def lidar_path_diagnostics(
             statistics over the observed points, :class:`~liet.losses.AlbedoAlignmentLoss`
             with ``masked_statistics=True``).
         fill: also score the intensity itself (``lidar_fill/*``).
+        **eval_options: passed to :func:`~liet.eval.evaluate_model` for the ``lidar_path/``
+            and ``lidar_fill/`` figures (``judgments``, ``encoding``, ``delta``, ...).
 
     Returns:
         name -> value (floats, plus the counts of the evaluations).
@@ -218,10 +221,12 @@ def lidar_path_diagnostics(
         "lidar_path/inverted_share": float(np.mean([c < 0 for c in valid])) if valid else float("nan"),
         "lidar_path/aa": float(np.mean(aa)) if aa else float("nan"),
     }
-    path = evaluate_model(LidarPathAlbedo(model), root, split, device=device)
+    path = evaluate_model(LidarPathAlbedo(model), root, split, device=device, **eval_options)
     out.update({f"lidar_path/{k}": v for k, v in path.items()})
     if fill:
-        out.update({f"lidar_fill/{k}": v for k, v in lidar_fill_figures(root, split).items()})
+        figures = (evaluate_model(LidarFillAlbedo(), root, split, **eval_options) if eval_options
+                   else lidar_fill_figures(root, split))
+        out.update({f"lidar_fill/{k}": v for k, v in figures.items()})
     return out
 
 

@@ -136,3 +136,32 @@ def test_real_liet_model_diagnostics(data):
     assert "lidar_path/shadow_leakage" in figures
     assert not any(k.startswith("lidar_fill/") for k in figures)
     assert model.training  # the mode is restored
+
+
+def test_liet_eval_reports_the_lidar_path_of_a_liet_checkpoint(data, tmp_path, capsys,
+                                                                monkeypatch):
+    import liet.eval._cli as eval_cli
+    from liet.cli import main
+
+    seen = []
+    real = eval_cli.lidar_path_warnings
+    monkeypatch.setattr(eval_cli, "lidar_path_warnings",
+                        lambda figures: seen.append(real(figures)) or ["TEST WARNING", *seen[-1]])
+
+    ckpt = tmp_path / "liet.safetensors"
+    liet.save_model(liet.create_model("liet", **TINY_MODEL), ckpt)
+    out = tmp_path / "r.json"
+    rc = main(["eval", "--checkpoint", str(ckpt), "--model", "retinex", "--data", str(data),
+               "--device", "cpu", "--json", str(out), "--no-progress"])
+    assert rc == 0
+    import json
+
+    rows = json.loads(out.read_text())
+    liet_row = next(v for k, v in rows.items() if "liet" in k)
+    retinex_row = rows["retinex"]
+    for key in ("lidar_path/rank_corr", "lidar_path/balanced/whdr", "lidar_fill/balanced/whdr"):
+        assert key in liet_row and key not in retinex_row
+    err = capsys.readouterr().err
+    assert len(seen) == 1  # once, for the LIET row only
+    for warning in ["TEST WARNING", *seen[0]]:
+        assert f"warning: {warning}" in err
