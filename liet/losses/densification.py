@@ -9,16 +9,8 @@ from __future__ import annotations
 
 from torch import Tensor, nn
 
-from liet.losses._utils import (
-    Reduction,
-    check_batch_spatial,
-    check_mask,
-    check_reduction,
-    check_same_shape,
-    check_shape,
-    format_shape,
-    masked_reduce,
-)
+from liet.losses._utils import Reduction, check_reduction
+from liet.losses.reconstruction import masked_l1_loss
 
 __all__ = ["DensificationLoss", "densification_loss"]
 
@@ -26,7 +18,8 @@ __all__ = ["DensificationLoss", "densification_loss"]
 def densification_loss(
     prediction: Tensor, target: Tensor, mask: Tensor, reduction: Reduction = "mean"
 ) -> Tensor:
-    r"""Masked L1 between densified and observed LiDAR intensity on held-out points.
+    r"""Masked L1 between densified and observed LiDAR intensity on held-out points
+    (:func:`~liet.losses.reconstruction.masked_l1_loss` on the held-out mask).
 
     Args:
         prediction: dense intensity ``(B, C, H, W)`` (``C`` = 1 for LiDAR) in ``[0, 1]``.
@@ -51,18 +44,7 @@ def densification_loss(
         >>> densification_loss(prediction, target, torch.tensor([[[[1.0, 1.0, 0.0]]]]))
         tensor(0.5000)
     """
-    check_reduction(reduction)
-    check_shape(prediction, "prediction", ("B", "C", "H", "W"))
-    check_shape(target, "target", ("B", "C", "H", "W"))
-    check_same_shape(prediction, target, "prediction", "target")
-    mask = check_mask(mask, "mask", prediction, ("B", "C", "H", "W"))
-    check_batch_spatial(prediction, mask, "prediction", "mask")
-    if mask.shape[1] not in (1, prediction.shape[1]):
-        raise ValueError(
-            f"mask must have 1 or {prediction.shape[1]} channels like prediction "
-            f"{format_shape(prediction.shape)}, got {format_shape(mask.shape)}"
-        )
-    return masked_reduce((prediction - target).abs(), mask, reduction)
+    return masked_l1_loss(prediction, target, mask, reduction)
 
 
 class DensificationLoss(nn.Module):
