@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from tqdm import tqdm
 
 from liet.data import DatasetError, PairedDataset, write_image
 from liet.eval import evaluate_model, format_table, write_json
@@ -87,12 +88,14 @@ def parse_recipe_args(method: Method, argv: list[str] | None) -> tuple[Any, argp
 
 
 def write_decompositions(model: torch.nn.Module, root: Path, split: str, out: Path,
-                         device: torch.device) -> list[str]:
-    """Decompose every image of ``split`` and write ``<name>_{input,albedo,shade}.png``."""
+                         device: torch.device, progress: bool = False) -> list[str]:
+    """Decompose every image of ``split`` and write ``<name>_{input,albedo,shade}.png``
+    (``progress``: a progress bar on stderr)."""
     data = PairedDataset(root, split, ground_truth=False)
     out.mkdir(parents=True, exist_ok=True)
     names = []
-    for i in range(len(data)):
+    for i in tqdm(range(len(data)), desc="decompose", unit="image", disable=not progress,
+                  file=sys.stderr):
         item = data[i]
         image = item["image"][None].to(device)
         lidar, mask = item["lidar"][None].to(device), item["mask"][None].to(device)
@@ -109,7 +112,7 @@ def run_demo(trainer: GANTrainer, baselines: tuple[str, ...] = DEMO_BASELINES) -
     Call on every rank (the evaluation synchronises); rank 0 does the work and prints.
     """
     cfg, env = trainer.cfg, trainer.env
-    result = trainer.evaluate(log=True)
+    result = trainer.evaluate(log=True, progress=cfg.progress)
     results: dict[str, Any] = {}
     if env.is_main and trainer.run_dir is not None:
         root, _ = resolve_data_roots(cfg.data)
@@ -117,7 +120,8 @@ def run_demo(trainer: GANTrainer, baselines: tuple[str, ...] = DEMO_BASELINES) -
         results[trainer.recipe] = result or {}
         for name in baselines:
             if name in list_models():
-                results[name] = evaluate_model(create_model(name), root, split)
+                results[name] = evaluate_model(create_model(name), root, split,
+                                               progress=cfg.progress)
         demo_dir = trainer.run_dir / "demo"
         demo_dir.mkdir(parents=True, exist_ok=True)
         write_json(results, demo_dir / "results.json")
@@ -125,7 +129,7 @@ def run_demo(trainer: GANTrainer, baselines: tuple[str, ...] = DEMO_BASELINES) -
         present = [c for c in DEMO_COLUMNS if any(c in r for r in results.values())]
         table = format_table(results, present or None)
         names = write_decompositions(trainer.model, root, split, trainer.run_dir / "decompositions",
-                                     env.device)
+                                     env.device, progress=cfg.progress)
         print(f"\nTest split of {root} ({split}), {trainer.recipe} after {trainer.step} "
               f"iterations:\n{table}\n")
         print(f"all figures: {demo_dir / 'results.json'}")

@@ -583,8 +583,11 @@ class GANTrainer:
         finally:
             self.model.train(was_training)
 
-    def evaluate(self, split: str | None = None, log: bool = True) -> dict[str, Any] | None:
+    def evaluate(self, split: str | None = None, log: bool = True,
+                 progress: bool = False) -> dict[str, Any] | None:
         """Score the model on the test split with ``liet.eval`` (rank 0); log ``eval/*``.
+
+        ``progress`` shows a progress bar of the test images (on stderr).
 
         The result of the current step is cached: a second call returns it.
         """
@@ -595,7 +598,7 @@ class GANTrainer:
             root, _ = resolve_data_roots(self.cfg.data)
             with self._side_rng():
                 result = evaluate_model(self.model, root, split or self.cfg.data.test_split,
-                                        device=self.env.device)
+                                        device=self.env.device, progress=progress)
                 warnings = self._lidar_path_diagnostics(result, root, split)
             if log and self.logger is not None:
                 figures = {f"eval/{k}": float(v) for k, v in result.items()
