@@ -1,17 +1,39 @@
 #!/usr/bin/env python
-"""Reproduce the LIET paper's comparisons (Tables 1, 3, 4) on the embedded synthetic data.
+"""The study: the LIET paper's comparisons (Tables 1, 3, 4) and the LiDAR-path variants on
+the embedded synthetic data, with seeds, on several LiDAR sensor modes.
 
-Trains USI3D, IID-LI and LIET (and the ablations) with their CPU-sized quick presets,
-all with the same budget (iterations and a wall-clock cap), data and seed; evaluates
-them and the four classic baselines on the synthetic test split; writes the tables
-(Markdown + JSON) and a figure of decompositions on scenes with strong cast shadows.
+One command trains, resumes, scores and reports every entry of :data:`ENTRIES` (the one
+table to edit) on every sensor mode (``data.lidar``) and seed it runs with:
 
-    python benchmarks/reproduce.py                       # the whole study (hours on 2 cores)
-    python benchmarks/reproduce.py --only usi3d,iid_li,liet --iters 500 --minutes 10
-    python benchmarks/reproduce.py --eval-only           # re-score finished runs
+    python benchmarks/reproduce.py --dry-run            # what would run, and its status
+    python benchmarks/reproduce.py                      # the whole study (hours on 2 cores)
+    python benchmarks/reproduce.py --groups table1 --seeds 1 --iters 500   # a quick pass
+    python benchmarks/reproduce.py --eval-only          # re-score and re-report, train nothing
 
-Runs already finished in ``--out`` are reused (delete a run folder to retrain it), and an
-interrupted run resumes from its last checkpoint (``resume=auto``).
+Entries, modes and seeds:
+
+- headline entries (usi3d, iid_li, liet, liet_anchored) run with 3 seeds on ``--modes``
+  (default ``ideal,intensity``: the control and the most realistic sensor); the others
+  (ablations) with ``--ablation-seeds`` seeds (default 1) on ``--ablation-modes`` (default:
+  the first of ``--modes``). USI3D ignores the LiDAR: it is trained once per seed (folder
+  ``any``) and shown for every mode;
+- ``--only``, ``--groups``, ``--modes`` and ``--seeds`` select subsets.
+
+Runs (``<out>/runs/<entry>/<mode>/seed<k>``) are trained ``--jobs`` side by side (default
+2, one thread each on a 2-core machine), headline entries and seed 0 first; each logs its
+test evaluations every ``--eval-every`` iterations (the learning curves; LIET runs add the
+LiDAR-path diagnostics). A finished run is reused (``DONE``), an interrupted one resumes
+from its checkpoint (``resume=auto``), one finished with fewer iterations than asked now is
+continued, and one trained with other settings than its entry's now (*stale*) stops the
+driver until it is set aside (``--stale retrain``) or removed.
+
+Outputs: ``<out>/results.md`` and ``results.json`` (per mode: mean ± spread over seeds of
+the figures, the budget, the learning curves and their flatness, the decisive checks),
+``docs/learning_curves.png`` and ``docs/results.png`` (``--curves``, ``--figure``), and with
+``--kitti DIR`` the same decompositions of two real KITTI frames in
+``docs/results_kitti.png`` (not for the repository: KITTI's licence is non-commercial).
+Conventions: ``benchmarks/_study_report.py``; run folders: ``benchmarks/_study_runs.py``;
+scores and their caches: ``benchmarks/_study_scores.py``.
 """
 
 from __future__ import annotations
@@ -19,386 +41,387 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
+import shlex
 import sys
-import time
 from pathlib import Path
 
-from liet.train.methods import get_method
-
 REPO = Path(__file__).resolve().parents[1]
+if __name__ == "__main__" and Path(sys.path[0] or os.curdir).resolve() == Path(__file__).resolve().parent:
+    # Run as a script, this folder heads sys.path: the checkout's root goes there instead,
+    # so that ``benchmarks._study_*`` and this checkout's ``liet`` are the ones imported.
+    sys.path[0] = str(REPO)
 
-# name -> (method, overrides): Table 1 models, then the Table 3 / Table 4 variants
-STUDY: dict[str, tuple[str, list[str]]] = {
-    "usi3d": ("usi3d", []),  # USI3D** (with smoothness, the original)
-    "iid_li": ("iid_li", []),  # IID-LI** (with smoothness, the original)
-    "liet": ("liet", []),  # LIET** (no smoothness, the paper's)
-    "liet_no_aa": ("liet", ["loss.aa=0"]),
-    "liet_no_in": ("liet", ["loss.instance_norm=false"]),
-    "liet_no_gray": ("liet", ["loss.grayscale=false"]),
-    "liet_no_ilc": ("liet", ["loss.ilc=false"]),
-    "liet_smooth": ("liet", ["loss.smooth=1"]),
-    "usi3d_no_smooth": ("usi3d", ["loss.smooth=0"]),
-    "iid_li_no_smooth": ("iid_li", ["loss.smooth=0"]),
-    # diagnosis: IID-LI's intensity-consistency term ties gray albedo to raw LiDAR intensity
-    "iid_li_no_ic": ("iid_li", ["loss.ic=0"]),
-}
-BASELINES = ("baseline_r", "baseline_s", "retinex", "color_retinex")
-# diagnostics: what the LiDAR says about albedo (see _diagnostics)
-DIAGNOSTICS = ("lidar_as_albedo", "liet_lidar_path")
-COLUMNS = [
-    ("balanced/whdr", "WHDR bal."), ("all/whdr", "WHDR all"),
-    ("balanced/whdr_shadow_edge", "WHDR shadow"),
-    ("balanced/f_score", "F bal."), ("balanced/precision", "P bal."),
-    ("balanced/recall", "R bal."), ("all/f_score", "F all"),
-    ("si_lmse_albedo", "si-LMSE R"), ("si_lmse_shade", "si-LMSE S"),
-    ("shadow_leakage", "leakage"),
+from benchmarks._study_report import Check  # noqa: E402
+from benchmarks._study_runs import ANY_MODE, Entry, merge_overrides  # noqa: E402
+
+# =========================================================================== the table
+#: LIET's LiDAR-path settings (docs/lidar_path.md): the one place to set them. Every
+#: ``liet_anchored*`` entry starts from these.
+ANCHORED: list[str] = ["loss.anchor=100", "loss.aa_masked_statistics=true"]
+#: The paper's network and crop sizes (for a GPU: group ``paper_size``, not run by default;
+#: the quick presets' other settings stay, the VGG term included: off).
+PAPER_SIZE: list[str] = ["model.dim=64", "model.style_dim=32", "model.mlp_dim=256",
+                         "model.n_layer=5", "model.dis_dim=64", "data.crop=256"]
+#: Methods that ignore the LiDAR (trained once per seed, shown for every mode).
+LIDAR_FREE_METHODS = frozenset({"usi3d"})
+HEADLINE_SEEDS = 3
+
+
+def _entry(name: str, method: str, overrides: list[str] | tuple[str, ...] = (),
+           group: str = "table1", **kw) -> Entry:
+    return Entry(name, method, tuple(merge_overrides(overrides).values()), group,
+                 lidar_free=method in LIDAR_FREE_METHODS, **kw)
+
+
+def _anchored(name: str, extra: list[str], group: str = "anchored_ablations") -> Entry:
+    return _entry(name, "liet", [*ANCHORED, *extra], group, base="liet_anchored")
+
+
+ENTRIES: list[Entry] = [
+    # Table 1: the learned models (paper settings) and LIET with its LiDAR path anchored
+    _entry("usi3d", "usi3d", headline=True, seeds=HEADLINE_SEEDS),  # USI3D** (with smoothness)
+    _entry("iid_li", "iid_li", headline=True, seeds=HEADLINE_SEEDS),  # IID-LI** (with smoothness)
+    _entry("liet", "liet", headline=True, seeds=HEADLINE_SEEDS),  # LIET** (no smoothness)
+    _entry("liet_anchored", "liet", ANCHORED, headline=True, seeds=HEADLINE_SEEDS, base="liet"),
+    # IID-LI's intensity-consistency term, raw and instance-normalised
+    _entry("iid_li_ic_norm", "iid_li", ["loss.ic_normalize=true"], "iid_li_ic", base="iid_li"),
+    _entry("iid_li_no_ic", "iid_li", ["loss.ic=0"], "iid_li_ic", base="iid_li"),
+    # Table 3: smoothness
+    _entry("liet_smooth", "liet", ["loss.smooth=1"], "table3", base="liet"),
+    _entry("usi3d_no_smooth", "usi3d", ["loss.smooth=0"], "table3", base="usi3d"),
+    _entry("iid_li_no_smooth", "iid_li", ["loss.smooth=0"], "table3", base="iid_li"),
+    # Table 4: LIET's parts
+    _entry("liet_no_aa", "liet", ["loss.aa=0"], "table4", base="liet"),
+    _entry("liet_no_in", "liet", ["loss.instance_norm=false"], "table4", base="liet"),
+    _entry("liet_no_gray", "liet", ["loss.grayscale=false"], "table4", base="liet"),
+    _entry("liet_no_ilc", "liet", ["loss.ilc=false"], "table4", base="liet"),
+    # Table 4 on anchored LIET, and anchored LIET without each of its settings
+    _anchored("liet_anchored_no_aa", ["loss.aa=0"]),
+    _anchored("liet_anchored_no_in", ["loss.instance_norm=false"]),
+    _anchored("liet_anchored_no_gray", ["loss.grayscale=false"]),
+    _anchored("liet_anchored_no_ilc", ["loss.ilc=false"]),
+    _anchored("liet_anchored_smooth", ["loss.smooth=1"]),
+    *(_entry(f"liet_anchored_without_{item.split('=', 1)[0].split('.')[-1]}", "liet",
+             [o for o in ANCHORED if o != item], "anchored_ablations", base="liet_anchored")
+      for item in ANCHORED),
+    # the headline entries at the paper's sizes (a GPU's rows; --groups paper_size)
+    _entry("usi3d_paper_size", "usi3d", PAPER_SIZE, "paper_size", seeds=1, base="usi3d"),
+    _entry("iid_li_paper_size", "iid_li", PAPER_SIZE, "paper_size", seeds=1, base="iid_li"),
+    _entry("liet_paper_size", "liet", PAPER_SIZE, "paper_size", seeds=1, base="liet"),
+    _entry("liet_anchored_paper_size", "liet", [*ANCHORED, *PAPER_SIZE], "paper_size", seeds=1,
+           base="liet_anchored"),
 ]
+STUDY: dict[str, Entry] = {e.name: e for e in ENTRIES}
+#: Groups run when ``--groups`` is not given.
+DEFAULT_GROUPS = ("table1", "iid_li_ic", "table3", "table4", "anchored_ablations")
+HEADLINE = tuple(e.name for e in ENTRIES if e.headline)
+#: Entries of the decomposition figure (seed 0 of ``--figure-mode``).
+FIGURE_ENTRIES = ("usi3d", "iid_li", "liet", "liet_anchored")
+SHADOW_EDGE = "balanced/whdr_shadow_edge"
+#: The decisive comparisons, checked on every mode.
+CHECKS: list[Check] = [
+    Check("anchored LIET beats USI3D on shadow-edge WHDR", "liet_anchored", "usi3d", SHADOW_EDGE),
+    Check("anchored LIET beats USI3D on shadow leakage", "liet_anchored", "usi3d",
+          "shadow_leakage", "closer_to_1"),
+    Check("anchored LIET beats USI3D on balanced WHDR", "liet_anchored", "usi3d", "balanced/whdr"),
+    Check("removing L_AA makes anchored LIET worse", "liet_anchored", "liet_anchored_no_aa",
+          "balanced/whdr"),
+    Check("removing L_AA makes anchored LIET worse", "liet_anchored", "liet_anchored_no_aa",
+          SHADOW_EDGE),
+    Check("removing L_AA makes LIET worse (paper settings)", "liet", "liet_no_aa", "balanced/whdr"),
+    *(Check(f"{name} beats Retinex on shadow-edge WHDR", name, "retinex", SHADOW_EDGE)
+      for name in HEADLINE),
+]
+DEFAULT_MODES = ("ideal", "intensity")
+DEFAULT_ITERS = 1000
 
 
-def _score(result: dict, key: str) -> float | None:
-    """``result[key]``; scores cached before the balanced set was named so carry the
-    ``sampled/`` prefix instead of ``balanced/``."""
-    if key in result:
-        return result[key]
-    return result.get(key.replace("balanced/", "sampled/", 1))
+# =========================================================================== the driver
+def select_entries(only: str | None, groups: str | None) -> list[Entry]:
+    """The entries named by ``--only`` (comma-separated), else those of ``--groups``
+    (default :data:`DEFAULT_GROUPS`), in the table's order (``ValueError`` naming the
+    unknown names)."""
+    if only:
+        names = [n.strip() for n in only.split(",") if n.strip()]
+        unknown = [n for n in names if n not in STUDY]
+        if unknown:
+            raise ValueError(f"unknown study entries {unknown}; valid: {', '.join(STUDY)}")
+        return [e for e in ENTRIES if e.name in names]
+    chosen = [g.strip() for g in (groups or ",".join(DEFAULT_GROUPS)).split(",") if g.strip()]
+    known = sorted({e.group for e in ENTRIES})
+    unknown = [g for g in chosen if g not in known]
+    if unknown:
+        raise ValueError(f"unknown groups {unknown}; valid: {', '.join(known)}")
+    return [e for e in ENTRIES if e.group in chosen]
 
 
-def _train_command(name: str, run_dir: Path, iters: int, minutes: float, seed: int,
-                   threads: int, extra: list[str]) -> list[str]:
-    """The recipe command line of one study entry; a key given again later (the entry's
-    overrides, then ``extra``) replaces the earlier value (recipes reject duplicate keys)."""
-    recipe, overrides = STUDY[name]
-    method = get_method(recipe)
-    items = [f"iters={iters}", f"max_train_minutes={minutes}", f"seed={seed}",
-             f"threads={threads}", f"run_dir={run_dir}", "progress=false", "image_every=0",
-             f"eval_every={max(1, iters // 4)}",  # a learning curve (eval/* in log.jsonl)
-             "resume=auto",  # a new run, or the interrupted one continued from its checkpoint
-             *overrides, *extra]
-    merged: dict[str, str] = {}
-    for item in items:
-        key = item.split("=", 1)[0]
-        merged.pop(key, None)
-        merged[key] = item
-    launch = [str(method.script)] if method.script is not None else ["-m", "liet.train", recipe]
-    return [sys.executable, *launch, "--config", str(method.preset_path("quick")),
-            *merged.values()]
-
-
-def train_all(names: list[str], out: Path, iters: int, minutes: float, seed: int,
-              extra: list[str], jobs: int) -> None:
-    """Train every study entry not finished before, ``jobs`` at a time.
-
-    Each run gets ``cpu_count // jobs`` torch threads: the quick presets' small networks
-    are bound by per-operation overheads, so two one-thread runs side by side finish
-    about twice as fast as two two-thread runs one after the other (benchmarks/RESULTS.md).
-    A run's output goes to ``<run_dir>/train.log``; ``DONE`` marks a finished run.
-    """
-    threads = max(1, (os.cpu_count() or 1) // max(1, jobs))
-    for item in extra:  # an explicit threads=N override wins (it comes last on the line)
-        if item.startswith("threads="):
-            threads = int(item.split("=", 1)[1])
-    queue = []
-    for name in names:
-        run_dir = out / "runs" / name
-        if (run_dir / "DONE").is_file():
-            print(f"[{name}] finished before: reusing {run_dir}", flush=True)
-        else:
-            queue.append(name)
-    running: dict[str, tuple[subprocess.Popen, float, Path]] = {}
-    failed = []
-    while queue or running:
-        while queue and len(running) < max(1, jobs):
-            name = queue.pop(0)
-            run_dir = out / "runs" / name
-            run_dir.mkdir(parents=True, exist_ok=True)
-            cmd = _train_command(name, run_dir, iters, minutes, seed, threads, extra)
-            print(f"[{name}] {' '.join(cmd[1:])}", flush=True)
-            log = open(run_dir / "train.log", "a")
-            running[name] = (subprocess.Popen(cmd, cwd=REPO, stdout=log, stderr=subprocess.STDOUT),
-                             time.perf_counter(), run_dir)
-        time.sleep(2)
-        for name, (proc, t0, run_dir) in list(running.items()):
-            if proc.poll() is None:
-                continue
-            del running[name]
-            seconds = time.perf_counter() - t0
-            if proc.returncode != 0:
-                failed.append(name)
-                print(f"[{name}] FAILED (exit {proc.returncode}); see {run_dir / 'train.log'}",
-                      flush=True)
-                continue
-            steps = _last_step(run_dir)
-            (run_dir / "DONE").write_text(json.dumps(
-                {"seconds": round(seconds, 1), "steps": steps, "threads": threads,
-                 "parallel_jobs": jobs}))
-            print(f"[{name}] done: {steps} iterations in {seconds:.0f} s", flush=True)
-    if failed:
-        raise SystemExit(f"training failed for {', '.join(failed)} (rerun to resume them)")
-
-
-def _last_step(run_dir: Path) -> int | None:
-    log = run_dir / "log.jsonl"
-    if not log.is_file():
+def parse_seeds(spec: str | None) -> list[int] | None:
+    """``--seeds``: ``N`` (seeds 0..N-1) or a comma-separated list (``1,2``; one seed k:
+    ``k,``); ``None`` keeps each entry's own count."""
+    if spec is None:
         return None
-    step = None
-    for line in log.read_text().splitlines():
-        try:
-            step = json.loads(line).get("step", step)
-        except json.JSONDecodeError:
-            continue
-    return step
+    if "," in spec:
+        seeds = [int(s) for s in spec.split(",") if s.strip()]
+    else:
+        seeds = list(range(int(spec)))
+    if not seeds or min(seeds) < 0:
+        raise ValueError(f"--seeds {spec!r}: give a count >= 1 or seeds >= 0")
+    return seeds
 
 
-def _checkpoint(run_dir: Path) -> Path:
-    for cand in (run_dir / "model.safetensors", *sorted(run_dir.glob("**/model.safetensors"))):
-        if cand.is_file():
-            return cand
-    raise FileNotFoundError(f"no model.safetensors under {run_dir}")
+def _modes(spec: str) -> list[str]:
+    from liet.data.synthetic.sensor import check_lidar_mode
+
+    return [check_lidar_mode(m.strip()) for m in spec.split(",") if m.strip()]
 
 
-def _diagnostics():
-    """The two diagnostic "models" (built on ``DecompositionModel``, so its input checks,
-    padding and inference mode apply); imported lazily like the rest of liet here."""
-    import numpy as np
-    import torch
-    from scipy.ndimage import distance_transform_edt
-
-    from liet.models.base import DecompositionModel
-
-    class LidarAsAlbedo(DecompositionModel):
-        """Albedo = the LiDAR intensity, each pixel filled from its nearest return (gray;
-        shade = image / albedo): how well raw LiDAR orders the judged pairs."""
-
-        needs_lidar = True
-
-        def _decompose(self, image, lidar, mask):
-            out = []
-            for lid, m in zip(lidar[:, 0].cpu().numpy(), mask[:, 0].cpu().numpy() > 0):
-                if not m.any():
-                    out.append(np.full(lid.shape, 0.5, np.float32))
-                    continue
-                _, (ii, jj) = distance_transform_edt(~m, return_indices=True)
-                out.append(np.clip(lid[ii, jj], 1e-3, 1.0))
-            albedo = torch.from_numpy(np.stack(out)).to(image)[:, None].expand(-1, 3, -1, -1)
-            return albedo.contiguous(), (image / albedo).clamp(0, 1)
-
-    class LidarPathAlbedo(DecompositionModel):
-        """A trained LIET's LiDAR-encoder path, ``x_RL = G_R(c_L, f_L(p_L)_R)`` and ``x_SL``:
-        the albedo that L_AA aligns the image path's albedo to."""
-
-        needs_lidar = True
-
-        def __init__(self, model) -> None:
-            super().__init__()
-            self.model = model
-            self.size_multiple = model.size_multiple
-
-        def _decompose(self, image, lidar, mask):
-            m = self.model
-            c, p = m.encode("L", m.to_network(lidar))
-            codes = m.map_style("L", p)
-            return (m.from_network(m.decode("R", c, codes["R"])),
-                    m.from_network(m.decode("S", c, codes["S"])))
-
-    return LidarAsAlbedo, LidarPathAlbedo
+def _datasets(items: list[str]) -> dict[str, Path]:
+    out = {}
+    for item in items:
+        mode, sep, folder = item.partition("=")
+        if not sep or not folder:
+            raise ValueError(f"--dataset {item!r}: give MODE=DIR")
+        out[_modes(mode)[0]] = Path(folder).expanduser().resolve()
+    return out
 
 
-def evaluate_all(out: Path, root: Path, names: list[str]) -> dict[str, dict]:
-    """Scores of the baselines and the finished runs on the test split.
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0], formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="Entries: " + ", ".join(f"{e.name} [{e.group}]" for e in ENTRIES))
+    p.add_argument("--out", default=str(REPO / "runs" / "study"), help="study folder")
+    p.add_argument("--only", help="comma-separated entries (instead of --groups)")
+    p.add_argument("--groups", help=f"comma-separated groups (default {','.join(DEFAULT_GROUPS)})")
+    p.add_argument("--modes", default=",".join(DEFAULT_MODES),
+                   help="sensor modes (data.lidar) of the headline entries")
+    p.add_argument("--ablation-modes", help="sensor modes of the other entries "
+                   "(default: the first of --modes)")
+    p.add_argument("--seeds", help="seeds of the headline entries: N (0..N-1) or a list '1,2' "
+                   f"(default {HEADLINE_SEEDS})")
+    p.add_argument("--ablation-seeds", type=int, default=1, help="seeds of the other entries")
+    p.add_argument("--iters", type=int, default=DEFAULT_ITERS, help="iterations per run")
+    p.add_argument("--minutes", type=float, default=0.0,
+                   help="wall-clock cap per run and session (0: none)")
+    p.add_argument("--eval-every", type=int, default=0,
+                   help="iterations between test evaluations (0: iters // 8)")
+    p.add_argument("--jobs", type=int, default=2, help="runs trained side by side")
+    p.add_argument("--threads", type=int, default=0,
+                   help="torch threads per run (0: cpu_count // jobs, at least 1)")
+    p.add_argument("--dataset", action="append", default=[], metavar="MODE=DIR",
+                   help="the dataset of a mode (default: the embedded dataset of that mode, "
+                   "generated on first use)")
+    p.add_argument("--stale", choices=("stop", "retrain"), default="stop",
+                   help="runs trained with other settings than their entry's now: stop "
+                   "(default) or set them aside (seed<k>.stale-<time>) and retrain")
+    p.add_argument("--dry-run", action="store_true", help="list the runs and their status only")
+    p.add_argument("--eval-only", action="store_true", help="score and report, train nothing")
+    p.add_argument("--eval-device", default="auto", help="device of the scoring (auto: CUDA "
+                   "when available)")
+    p.add_argument("--curves", default=str(REPO / "docs" / "learning_curves.png"),
+                   help="learning-curves plot")
+    p.add_argument("--figure", default=str(REPO / "docs" / "results.png"),
+                   help="decomposition figure")
+    p.add_argument("--figure-mode", help="mode of the figure's runs (default: first of --modes)")
+    p.add_argument("--no-pictures", action="store_true", help="no plot, no figure")
+    p.add_argument("--kitti", help="a KITTI folder (image_2/, velodyne/, calib/): also "
+                   "decompose two real frames (--kitti-figure; not for the repository)")
+    p.add_argument("--kitti-ids", help="comma-separated KITTI frame ids (default: the first two)")
+    p.add_argument("--kitti-figure", default=str(REPO / "docs" / "results_kitti.png"))
+    p.add_argument("overrides", nargs="*", help="key=value overrides passed to every recipe")
+    return p
 
-    Each score is cached next to what it scores (``<run>/eval_test.json``,
-    ``<out>/baselines/<name>.json``) with the checkpoint's (or the dataset's) stamp, so a
-    rerun re-scores only what changed.
-    """
-    import liet
-    from liet.eval import evaluate_model
 
-    dataset_stamp = json.loads((root / "VERSION.json").read_text()).get("created")
-    results: dict[str, dict] = {}
-    for name in [*BASELINES, *DIAGNOSTICS, *names]:
-        ckpt = run_dir = None
-        if name in BASELINES or name == "lidar_as_albedo":
-            cache, stamp = out / "baselines" / f"{name}.json", {"dataset": dataset_stamp}
+def _roots(modes: list[str], given: dict[str, Path], create: bool) -> dict[str, Path]:
+    from liet.data import ensure_synthetic_dataset
+    from liet.data.synthetic.generate import default_dataset_root
+
+    out = {}
+    for mode in modes:
+        if mode in given:
+            out[mode] = given[mode]
+        elif create:
+            out[mode] = Path(ensure_synthetic_dataset(lidar=mode))
         else:
-            run_dir = out / "runs" / ("liet" if name == "liet_lidar_path" else name)
-            if name == "liet_lidar_path" and "liet" not in names:
-                continue
-            if not (run_dir / "DONE").is_file():
-                continue
-            if not (run_dir / "DONE").is_file():
-                continue
-            ckpt = _checkpoint(run_dir)
-            st = ckpt.stat()
-            cache = run_dir / ("eval_lidar_path.json" if name == "liet_lidar_path"
-                               else "eval_test.json")
-            stamp = {"dataset": dataset_stamp, "checkpoint": [st.st_size, st.st_mtime_ns]}
-        r = None
-        if cache.is_file():
-            cached = json.loads(cache.read_text())
-            if cached.get("stamp") == json.loads(json.dumps(stamp)):
-                r = cached["results"]
-        if r is None:
-            if name in BASELINES:
-                model = liet.create_model(name)
-            elif name == "lidar_as_albedo":
-                model = _diagnostics()[0]()
-            elif name == "liet_lidar_path":
-                model = _diagnostics()[1](liet.load_model(ckpt))
-            else:
-                model = liet.load_model(ckpt)
-            t0 = time.perf_counter()
-            r = evaluate_model(model, root, split="test")
-            r["eval_seconds"] = round(time.perf_counter() - t0, 1)
-            cache.parent.mkdir(parents=True, exist_ok=True)
-            cache.write_text(json.dumps({"stamp": stamp, "results": r}, default=str))
-        if run_dir is not None:
-            r["train"] = json.loads((run_dir / "DONE").read_text())
-        results[name] = r
-        bal = _score(r, "balanced/whdr")
-        print(f"[eval] {name}: WHDR bal. {float('nan') if bal is None else bal:.4f}, "
-              f"all {r.get('all/whdr', float('nan')):.4f}, "
-              f"leakage {r.get('shadow_leakage', float('nan')):.3f}", flush=True)
-    return results
-
-
-def table(results: dict[str, dict], names: list[str]) -> str:
-    head = "| model | " + " | ".join(c for _, c in COLUMNS) + " | train |"
-    rows = [head, "|" + "---|" * (len(COLUMNS) + 2)]
-    for name in names:
-        if name not in results:
-            continue
-        r = results[name]
-        cells = []
-        for key, _ in COLUMNS:
-            v = _score(r, key)
-            cells.append("–" if v is None or v != v else f"{v:.3f}")
-        t = r.get("train")
-        budget = f"{t['steps']} it, {t['seconds'] / 60:.1f} min" if t else "–"
-        rows.append(f"| {name} | " + " | ".join(cells) + f" | {budget} |")
-    return "\n".join(rows)
-
-
-def learning_curves(out: Path, names: list[str]) -> str:
-    """Markdown table: balanced WHDR on the test split at each evaluation of each run."""
-    curves: dict[str, dict[int, float]] = {}
-    for name in names:
-        log = out / "runs" / name / "log.jsonl"
-        if not log.is_file():
-            continue
-        for line in log.read_text().splitlines():
-            try:
-                rec = json.loads(line)
-            except json.JSONDecodeError:
-                continue
-            value = _score(rec, "eval/balanced/whdr")
-            if value is not None:
-                curves.setdefault(name, {})[rec["step"]] = value
-    steps = sorted({s for c in curves.values() for s in c})
-    if not steps:
-        return ""
-    rows = ["| model | " + " | ".join(f"it {s}" for s in steps) + " |",
-            "|" + "---|" * (len(steps) + 1)]
-    for name, c in curves.items():
-        rows.append(f"| {name} | " + " | ".join(f"{c[s]:.3f}" if s in c else "–" for s in steps)
-                    + " |")
-    return "\n".join(rows)
-
-
-def figure(out: Path, root: Path, path: Path, n_scenes: int = 3) -> None:
-    """Input, LiDAR (cividis), the true albedo, and albedo / shade of USI3D, IID-LI and LIET
-    on the test scenes with the most cast shadow."""
-    import cv2
-    import numpy as np
-    import torch
-
-    import liet
-    from liet.data.io import read_image, read_lidar, read_mask
-
-    names = (root / "splits" / "test.txt").read_text().split()
-    shadow = {n: cv2.imread(str(root / "shadow" / f"{n}.png"), cv2.IMREAD_GRAYSCALE).mean()
-              for n in names}
-    chosen = sorted(names, key=lambda n: -shadow[n])[:n_scenes]
-    models = {}
-    for name, label in (("usi3d", "USI3D"), ("iid_li", "IID-LI"), ("liet", "LIET")):
-        run_dir = out / "runs" / name
-        if (run_dir / "DONE").is_file():
-            models[label] = liet.load_model(_checkpoint(run_dir))
-
-    def u8(t: torch.Tensor) -> np.ndarray:
-        a = (t.clamp(0, 1).permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
-        return cv2.cvtColor(a, cv2.COLOR_RGB2BGR) if a.shape[2] == 3 else a
-
-    def label(img: np.ndarray, text: str) -> np.ndarray:
-        bar = np.full((22, img.shape[1], 3), 255, np.uint8)
-        cv2.putText(bar, text, (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
-        return np.vstack([bar, img])
-
-    rows = []
-    for n in chosen:
-        image = torch.from_numpy(read_image(root / "image" / f"{n}.png")).permute(2, 0, 1)
-        lidar_np = read_lidar(root / "lidar" / f"{n}.png")
-        mask_np = read_mask(root / "mask" / f"{n}.png")
-        lidar = torch.from_numpy(lidar_np)[None]
-        mask = torch.from_numpy(mask_np.astype(np.float32))[None]
-        # sparse scan points, grown to 3 x 3 so they show at print size; black = no return
-        grown = cv2.dilate(np.where(mask_np, lidar_np, 0).astype(np.float32), np.ones((3, 3)))
-        seen = cv2.dilate(mask_np.astype(np.uint8), np.ones((3, 3))) > 0
-        lid = cv2.applyColorMap((grown * 255).round().astype(np.uint8), cv2.COLORMAP_CIVIDIS)
-        lid[~seen] = 0
-        gt = torch.from_numpy(read_image(root / "albedo" / f"{n}.png")).permute(2, 0, 1)
-        tiles = [label(u8(image), "input"), label(lid, "LiDAR intensity"),
-                 label(u8(gt), "true albedo")]
-        for lab, model in models.items():
-            kw = {"lidar": lidar[None], "mask": mask[None]} if model.needs_lidar else {}
-            a, s = model.decompose(image[None], **kw)
-            tiles += [label(u8(a[0]), f"{lab} albedo"), label(u8(s[0]), f"{lab} shade")]
-        rows.append(np.hstack(tiles))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(path), np.vstack(rows), [cv2.IMWRITE_PNG_COMPRESSION, 9])
-    print(f"[figure] {path} (scenes {', '.join(chosen)})", flush=True)
+            out[mode] = Path(default_dataset_root(lidar=mode))
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--out", default=str(REPO / "runs" / "reproduce"), help="study folder")
-    p.add_argument("--only", default=",".join(STUDY), help="comma-separated study entries")
-    p.add_argument("--iters", type=int, default=1000, help="training iterations per model")
-    p.add_argument("--minutes", type=float, default=40.0, help="wall-clock cap per model")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--jobs", type=int, default=2,
-                   help="runs trained side by side (each with cpu_count // jobs threads)")
-    p.add_argument("--eval-only", action="store_true", help="score finished runs, train nothing")
-    p.add_argument("--figure", default=str(REPO / "docs" / "results.png"))
-    p.add_argument("overrides", nargs="*", help="key=value overrides passed to every recipe")
+    argv = sys.argv[1:] if argv is None else list(argv)
+    p = build_parser()
     args = p.parse_args(argv)
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-    from liet.data import ensure_synthetic_dataset
+    from benchmarks import _study_report as report
+    from benchmarks import _study_runs as runs_mod
+    from benchmarks import _study_scores as scores_mod
 
-    out = Path(args.out)
-    names = [n.strip() for n in args.only.split(",") if n.strip()]
-    unknown = [n for n in names if n not in STUDY]
-    if unknown:
-        p.error(f"unknown study entries {unknown}; valid: {', '.join(STUDY)}")
-    root = ensure_synthetic_dataset()
+    try:
+        entries = select_entries(args.only, args.groups)
+        modes = _modes(args.modes)
+        ablation_modes = _modes(args.ablation_modes) if args.ablation_modes else modes[:1]
+        seeds = parse_seeds(args.seeds)
+        given = _datasets(args.dataset)
+    except ValueError as e:
+        p.error(str(e))
+    if not entries or not modes:
+        p.error("nothing selected (check --only / --groups / --modes)")
+    out = Path(args.out).resolve()
+    runs = runs_mod.plan(entries, out, modes, ablation_modes, seeds, args.ablation_seeds)
+    table_modes = [m for m in dict.fromkeys([*modes, *ablation_modes,
+                                             *(r.mode for r in runs if r.mode != ANY_MODE)])]
+    eval_every = args.eval_every or max(1, args.iters // 8)
+    minutes = args.minutes or None
+    status = {r.key: runs_mod.run_status(r, args.iters, minutes, args.overrides) for r in runs}
+
+    if args.dry_run:
+        roots = _roots(table_modes, given, create=False)
+        for mode, root in roots.items():
+            there = "exists" if (root / "VERSION.json").is_file() else "generated on first use"
+            print(f"[dataset] {mode}: {root} ({there})")
+        for r in runs:
+            cmd = runs_mod.train_command(r, args.iters, minutes, args.threads or max(
+                1, (os.cpu_count() or 1) // max(1, args.jobs)), eval_every, args.overrides, given)
+            print(f"[{status[r.key]:>6}] {r.key}: {shlex.join(cmd[1:])}")
+        counts = {s: list(status.values()).count(s) for s in dict.fromkeys(status.values())}
+        print(f"[study] {len(runs)} runs in {out}: " +
+              ", ".join(f"{n} {s}" for s, n in counts.items()))
+        return 0
+
+    stale = [r for r in runs if status[r.key] == "stale"]
+    if stale and not args.eval_only:
+        if args.stale == "stop":
+            raise SystemExit(
+                "these runs were trained with other settings than their entries' now:\n  " +
+                "\n  ".join(str(r.run_dir) for r in stale) +
+                "\nremove them, or rerun with --stale retrain to set them aside and retrain")
+        for r in stale:
+            print(f"[{r.key}] stale: moved to {runs_mod.set_aside(r)}", flush=True)
+            status[r.key] = "new"
+
+    roots = _roots(table_modes, given, create=True)
+    failed: list = []
     if not args.eval_only:
-        train_all(names, out, args.iters, args.minutes, args.seed, args.overrides, args.jobs)
-    results = evaluate_all(out, root, names)
+        todo = [r for r in runs if status[r.key] != "done"]
+        for r in runs:
+            if status[r.key] == "done":
+                print(f"[{r.key}] finished before: reusing it", flush=True)
+        failed = runs_mod.train_runs(todo, args.iters, minutes, eval_every, args.overrides,
+                                     args.jobs, given, threads=args.threads or None, cwd=REPO)
+
+    from liet.runtime import resolve_device
+
+    device = str(resolve_device(args.eval_device))
+    digests = {m: {"scenes": scores_mod.scene_digest(root), "lidar": scores_mod.lidar_digest(root)}
+               for m, root in roots.items()}
+    scores = scores_mod.score_runs(runs, roots, digests, device)
+    baselines = scores_mod.score_baselines(out, roots, digests, device=device)
+    lidar_fill = scores_mod.score_lidar_fill(out, roots, digests, device=device)
+    summary = report.summarize(entries, runs, scores, table_modes)
+    checks = report.run_checks(CHECKS, summary, baselines)
+    notes = _notes(roots, digests, runs, modes)
+    command = "python benchmarks/reproduce.py" + (" " + shlex.join(argv) if argv else "")
+    md, verdicts = report.render_markdown(
+        command=command, modes=table_modes, entries=entries, runs=runs, summary=summary,
+        baselines=baselines, lidar_fill=lidar_fill, checks=checks, notes=notes,
+        lidar_path_entries={e.name for e in entries if e.method == "liet"})
     out.mkdir(parents=True, exist_ok=True)
-    (out / "results.json").write_text(json.dumps(results, indent=1, default=str))
-    md = ["# Results on the embedded synthetic test split", "",
-          f"Command: `python benchmarks/reproduce.py --iters {args.iters} --minutes "
-          f"{args.minutes} --only {','.join(names)}`", "",
-          table(results, [*BASELINES, *names]), "",
-          "Diagnostics (what the LiDAR says about albedo):", "",
-          table(results, list(DIAGNOSTICS)), "",
-          "Balanced WHDR during training (the learning curves):", "",
-          learning_curves(out, names)]
-    (out / "results.md").write_text("\n".join(md) + "\n")
-    print("\n".join(md))
-    figure(out, root, Path(args.figure))
+    (out / "results.md").write_text(md + "\n")
+    payload = {
+        "command": command, "modes": table_modes, "iters": args.iters, "eval_every": eval_every,
+        "spread": "half the range (max - min) / 2 over seeds; std also given",
+        "entries": {e.name: {"method": e.method, "overrides": list(e.overrides),
+                             "group": e.group, "headline": e.headline,
+                             "lidar_free": e.lidar_free} for e in entries},
+        "datasets": {m: {"root": str(r), **digests[m]} for m, r in roots.items()},
+        "runs": {r.key: scores.get(r.key) for r in runs},
+        "baselines": baselines, "lidar_fill": lidar_fill, "summary": summary,
+        "flatness": verdicts, "checks": checks, "notes": notes,
+    }
+    (out / "results.json").write_text(json.dumps(payload, indent=1, default=str))
+    print(md)
+    print(f"[study] {out / 'results.md'}, {out / 'results.json'}", flush=True)
+
+    if not args.no_pictures:
+        from benchmarks import _study_plots as plots
+
+        first = modes[0]
+        refs = {m: (f"retinex {v:.3f}", v) for m, _ in report.CURVE_METRICS
+                if (v := report.score(baselines.get(first, {}).get("retinex", {}), m)) is not None}
+        path = plots.learning_curves_png(Path(args.curves), [e for e in entries if e.headline],
+                                         runs, modes, refs)
+        print(f"[curves] {path or 'no learning curves yet'}", flush=True)
+        fig_mode = args.figure_mode or first
+        models = _figure_models(runs, fig_mode)
+        if models and fig_mode in roots:
+            names = plots.most_shadowed(roots[fig_mode])
+            path = plots.decomposition_figure(Path(args.figure), roots[fig_mode], names, models)
+            print(f"[figure] {path} ({fig_mode}; scenes {', '.join(names)}; "
+                  f"{path.stat().st_size / 1e6:.2f} MB)", flush=True)
+        if args.kitti and models:
+            _kitti_figure(Path(args.kitti), args.kitti_ids, out, Path(args.kitti_figure), models)
+    if failed:
+        print("[study] training failed for " + ", ".join(r.key for r in failed) +
+              " (rerun the same command to resume them)", flush=True)
+        return 1
     return 0
+
+
+def _notes(roots, digests, runs, modes) -> list[str]:
+    notes = []
+    scenes = {d["scenes"] for d in digests.values()}
+    if len(scenes) == 1:
+        notes.append("The datasets of " + ", ".join(f"`{m}`" for m in roots) + " hold the same "
+                     "test images, ground truth and judgments (digest " + next(iter(scenes)) +
+                     "): baselines and LiDAR-free runs are scored once.")
+    else:
+        notes.append("WARNING: the modes' datasets differ beyond lidar/ (scene digests " +
+                     ", ".join(f"{m}: {d['scenes']}" for m, d in digests.items()) +
+                     "): baselines are scored per dataset, LiDAR-free runs only on the "
+                     "dataset they trained on.")
+    for mode, root in roots.items():
+        stamp = {}
+        try:
+            stamp = json.loads((root / "VERSION.json").read_text())
+        except (OSError, json.JSONDecodeError):
+            pass
+        notes.append(f"`{mode}`: {root} (generator version {stamp.get('version', '?')}, "
+                     f"LiDAR mode {(stamp.get('lidar') or {}).get('mode', '?')})")
+    lidar_free = sorted({r.entry.name for r in runs if r.mode == ANY_MODE})
+    if lidar_free:
+        notes.append(f"LiDAR-free entries ({', '.join(lidar_free)}) trained on the "
+                     f"`{modes[0]}` dataset.")
+    return notes
+
+
+def _figure_models(runs, mode: str) -> dict:
+    """Seed 0 of each figure entry in ``mode`` (LiDAR-free: ``any``), finished ones only."""
+    import liet
+    from benchmarks._study_runs import read_done
+    from benchmarks._study_scores import checkpoint_of
+
+    models = {}
+    for name in FIGURE_ENTRIES:
+        for r in runs:
+            if (r.entry.name == name and r.seed == 0 and r.mode in (mode, ANY_MODE)
+                    and read_done(r.run_dir) is not None):
+                models[name] = liet.load_model(checkpoint_of(r.run_dir))
+                break
+    return models
+
+
+def _kitti_figure(root: Path, ids: str | None, out: Path, path: Path, models: dict) -> None:
+    from benchmarks._study_plots import decomposition_figure
+    from liet.data.kitti import prepare_kitti
+
+    frames = ([i.strip() for i in ids.split(",") if i.strip()] if ids else
+              sorted(p.stem for p in (root / "velodyne").glob("*.bin"))[:2])
+    prepared = out / "kitti"
+    prepare_kitti(root, prepared, frames)
+    decomposition_figure(path, prepared, frames, models, ground_truth=False,
+                         max_bytes=4_000_000)
+    print(f"[figure] {path}: KITTI frames {', '.join(frames)}. KITTI's licence is "
+          "non-commercial: keep this file out of the repository.", flush=True)
 
 
 if __name__ == "__main__":
