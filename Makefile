@@ -21,8 +21,9 @@ test: $(STAMP)
 demo: $(STAMP)
 	$(PY) recipes/liet.py --config recipes/configs/liet_quick.yaml --demo
 
+# The study (benchmarks/reproduce.py): e.g. make reproduce REPRODUCE_ARGS="--dry-run"
 reproduce: $(STAMP)
-	$(PY) benchmarks/reproduce.py
+	$(PY) benchmarks/reproduce.py $(REPRODUCE_ARGS)
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench.py

@@ -1,113 +1,340 @@
-"""benchmarks/reproduce.py (the paper-comparison study driver): its entries and its tables.
+"""benchmarks/reproduce.py (the study driver) and its helpers benchmarks/_study_*.py.
 
-Training and scoring are what the recipe and eval tests cover; here: every study entry
-is a valid, effective change of its method's quick preset, and the tables render.
+Training and scoring themselves are what the recipe and eval tests cover; here: every
+study entry is a valid, effective change of its method's quick preset; the expansion into
+modes x seeds and the run folders; run status (new, resume, done, extend, stale); mean ±
+spread, the flatness verdict and the checks on constructed numbers; the tables with runs
+missing; the scores' cache; and one end-to-end run of the driver on a tiny dataset.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
+import os
 
 import pytest
 
+from benchmarks import _study_report as REPORT
+from benchmarks import _study_runs as RUNS
+from benchmarks import _study_scores as SCORES
 from benchmarks import reproduce as REPRODUCE
 from liet.train.config import config_to_dict
 from liet.train.methods import get_method
+from tests.train._helpers import TINY_MODEL
 
 
-def _config(recipe: str, overrides: list[str]):
+def _config(recipe: str, overrides) -> dict:
     method = get_method(recipe)
-    return config_to_dict(method.load_config(method.preset_path("quick"), overrides))
+    return config_to_dict(method.load_config(method.preset_path("quick"), list(overrides)))
 
 
+# --------------------------------------------------------------------------- entries
 @pytest.mark.parametrize("name", list(REPRODUCE.STUDY))
-def test_study_entries_change_their_quick_preset(name):
-    recipe, overrides = REPRODUCE.STUDY[name]
-    base, variant = _config(recipe, []), _config(recipe, overrides)
-    if overrides:
-        assert variant != base, f"{name}: {overrides} change nothing"
-    else:
-        assert name == recipe
+def test_every_entry_is_a_valid_effective_change_of_its_quick_preset(name):
+    entry = REPRODUCE.STUDY[name]
+    variant = _config(entry.method, entry.overrides)  # ConfigError if a key is wrong
+    if entry.base is None:
+        assert not entry.overrides and name == entry.method
+        return
+    base = REPRODUCE.STUDY[entry.base]
+    assert base.method == entry.method
+    assert variant != _config(base.method, base.overrides), f"{name}: changes nothing"
+    assert entry.lidar_free == (entry.method in REPRODUCE.LIDAR_FREE_METHODS)
+
+
+def test_the_anchored_settings_are_one_list_shared_by_every_anchored_entry():
+    anchored = set(REPRODUCE.ANCHORED)
+    assert {"loss.anchor=100", "loss.aa_masked_statistics=true"} <= anchored
+    names = [n for n in REPRODUCE.STUDY if n.startswith("liet_anchored")]
+    assert len(names) >= 8
+    for name in names:
+        overrides = set(REPRODUCE.STUDY[name].overrides)
+        missing = anchored - overrides
+        if "_without_" in name:
+            assert len(missing) == 1, name  # anchored LIET without exactly one setting
+        else:
+            assert not missing, name
+    cfg = _config("liet", REPRODUCE.STUDY["liet_anchored_no_aa"].overrides)
+    assert cfg["loss"]["aa"] == 0 and cfg["loss"]["anchor"] == 100
+    assert cfg["loss"]["aa_masked_statistics"] is True
+    cfg = _config("liet", REPRODUCE.STUDY["liet_anchored_without_anchor"].overrides)
+    assert cfg["loss"]["anchor"] == 0 and cfg["loss"]["aa_masked_statistics"] is True
+    assert _config("iid_li", REPRODUCE.STUDY["iid_li_ic_norm"].overrides)["loss"]["ic_normalize"]
 
 
 def test_the_ablations_switch_what_the_tables_name():
     liet = _config("liet", [])
-    assert liet["loss"]["aa"] > 0 and liet["loss"]["smooth"] == 0
+    assert liet["loss"]["aa"] > 0 and liet["loss"]["smooth"] == 0 and liet["loss"]["anchor"] == 0
     assert liet["loss"]["ilc"] and liet["loss"]["instance_norm"] and liet["loss"]["grayscale"]
     assert _config("usi3d", [])["loss"]["smooth"] > 0
     assert _config("iid_li", [])["loss"]["smooth"] > 0
+    assert REPRODUCE.HEADLINE == ("usi3d", "iid_li", "liet", "liet_anchored")
+    assert all(REPRODUCE.STUDY[n].seeds == 3 for n in REPRODUCE.HEADLINE)
+    for name in ("liet_no_aa", "liet_no_in", "liet_no_gray", "liet_no_ilc", "liet_smooth",
+                 "usi3d_no_smooth", "iid_li_no_smooth", "iid_li_no_ic"):
+        assert REPRODUCE.STUDY[name].group in REPRODUCE.DEFAULT_GROUPS
+        assert not REPRODUCE.STUDY[name].headline and REPRODUCE.STUDY[name].seeds is None
+    assert "paper_size" not in REPRODUCE.DEFAULT_GROUPS
 
 
-def test_every_run_gets_the_same_budget_and_resumes(tmp_path):
-    cmds = {n: REPRODUCE._train_command(n, tmp_path / n, 123, 4.5, 7, 1, ["x=1"])
-            for n in REPRODUCE.STUDY}
-    for name, cmd in cmds.items():
-        recipe = REPRODUCE.STUDY[name][0]
-        assert cmd[1].endswith(f"recipes/{recipe}.py")
-        assert cmd[3].endswith(f"{recipe}_quick.yaml")
-        for item in ("iters=123", "max_train_minutes=4.5", "seed=7", "threads=1",
-                     "resume=auto", f"run_dir={tmp_path / name}", "x=1"):
-            assert item in cmd, (name, item)
-        assert cmd[-1] == "x=1"
-    again = REPRODUCE._train_command("liet_no_aa", tmp_path, 10, 1, 0, 2, ["threads=1", "loss.aa=5"])
-    keys = [c.split("=", 1)[0] for c in again[4:]]
+def test_selecting_entries_and_seeds():
+    assert [e.name for e in REPRODUCE.select_entries("liet,usi3d", None)] == ["usi3d", "liet"]
+    table4 = [e.name for e in REPRODUCE.select_entries(None, "table4")]
+    assert table4 == ["liet_no_aa", "liet_no_in", "liet_no_gray", "liet_no_ilc"]
+    default = {e.group for e in REPRODUCE.select_entries(None, None)}
+    assert default == set(REPRODUCE.DEFAULT_GROUPS)
+    with pytest.raises(ValueError, match="unknown study entries"):
+        REPRODUCE.select_entries("liet,nope", None)
+    with pytest.raises(ValueError, match="unknown groups"):
+        REPRODUCE.select_entries(None, "tabel1")
+    assert REPRODUCE.parse_seeds(None) is None
+    assert REPRODUCE.parse_seeds("3") == [0, 1, 2]
+    assert REPRODUCE.parse_seeds("1,2") == [1, 2] and REPRODUCE.parse_seeds("2,") == [2]
+    with pytest.raises(ValueError):
+        REPRODUCE.parse_seeds("0")
+
+
+# --------------------------------------------------------------------------- runs
+def test_modes_and_seeds_expand_into_run_folders_usi3d_once(tmp_path):
+    entries = REPRODUCE.select_entries("usi3d,liet,liet_no_aa", None)
+    runs = RUNS.plan(entries, tmp_path, ["ideal", "intensity"], ["ideal"], None, 1)
+    keys = [r.key for r in runs]
+    assert len(keys) == len(set(keys)) == 3 + 3 * 2 + 1
+    assert {r.key for r in runs if r.entry.name == "usi3d"} == {
+        "usi3d/any/seed0", "usi3d/any/seed1", "usi3d/any/seed2"}
+    assert all(r.data_mode == "ideal" for r in runs if r.mode == RUNS.ANY_MODE)
+    assert [r.key for r in runs if r.entry.name == "liet_no_aa"] == ["liet_no_aa/ideal/seed0"]
+    for r in runs:
+        assert r.run_dir == tmp_path / "runs" / r.entry.name / r.mode / f"seed{r.seed}"
+    # headline entries and seed 0 first, ablations last
+    assert keys[:3] == ["usi3d/any/seed0", "liet/ideal/seed0", "liet/intensity/seed0"]
+    assert [r.seed for r in runs[:-1]] == sorted(r.seed for r in runs[:-1])
+    assert keys[-1] == "liet_no_aa/ideal/seed0"
+    # --seeds replaces the headline count; --ablation-seeds the others'
+    runs = RUNS.plan(entries, tmp_path, ["intensity"], ["reflectivity"], [1], 2)
+    assert sorted(r.key for r in runs) == [
+        "liet/intensity/seed1", "liet_no_aa/reflectivity/seed0",
+        "liet_no_aa/reflectivity/seed1", "usi3d/any/seed1"]
+    assert next(r for r in runs if r.mode == RUNS.ANY_MODE).data_mode == "intensity"
+
+
+def test_the_train_command_sets_budget_seed_data_and_resume(tmp_path):
+    entry = REPRODUCE.STUDY["liet_anchored"]
+    run = RUNS.Run(entry, "ideal", 2, tmp_path / "r", "ideal")
+    cmd = RUNS.train_command(run, 123, 4.5, 1, 30, ["x.y=1", "threads=3", "loss.anchor=5"])
+    assert cmd[1].endswith("recipes/liet.py") and cmd[3].endswith("liet_quick.yaml")
+    for item in ("iters=123", "max_train_minutes=4.5", "seed=2", "eval_every=30",
+                 "resume=auto", f"run_dir={tmp_path / 'r'}", "data.lidar=ideal",
+                 "loss.aa_masked_statistics=true", "threads=3", "loss.anchor=5", "x.y=1"):
+        assert item in cmd, item
+    keys = [c.split("=", 1)[0] for c in cmd[4:]]
     assert len(keys) == len(set(keys)), "recipes reject a key given twice"
-    assert "threads=1" in again and "loss.aa=5" in again and "threads=2" not in again
+    assert "loss.anchor=100" not in cmd and "threads=1" not in cmd
+    assert cmd[-1] == "loss.anchor=5"
+    given = RUNS.train_command(run, 10, None, 1, 5, [], {"ideal": tmp_path / "data"})
+    assert f"data.root={tmp_path / 'data'}" in given and "max_train_minutes=null" in given
+    assert not any(c.startswith("data.lidar=") for c in given)
 
 
-def test_table_marks_missing_values_and_states_the_budget():
-    results = {"retinex": {"balanced/whdr": 0.15604, "all/whdr": math.nan},
-               "liet": {"sampled/whdr": 0.1, "train": {"steps": 1000, "seconds": 900.0}}}
-    text = REPRODUCE.table(results, ["retinex", "liet", "absent"])
-    lines = text.splitlines()
-    assert len(lines) == 4 and "absent" not in text
-    assert "| retinex | 0.156 | – |" in lines[2]
-    assert lines[3].startswith("| liet | 0.100 |") and lines[3].endswith("| 1000 it, 15.0 min |")
+def test_run_status_new_resume_done_extend_stale(tmp_path):
+    entry = REPRODUCE.STUDY["liet_no_aa"]
+    run = RUNS.Run(entry, "ideal", 0, tmp_path / "run", "ideal")
+    extra = ["model.dim=8"]
+    assert RUNS.run_status(run, 100, None, extra) == "new"
+    (run.run_dir / "checkpoints").mkdir(parents=True)
+    (run.run_dir / "checkpoints" / "resume.pt").write_bytes(b"")
+    assert RUNS.run_status(run, 100, None, extra) == "resume"
+    done = {"steps": 100, "iters": 100, "fingerprint": RUNS.fingerprint(entry, extra)}
+    (run.run_dir / "DONE").write_text(json.dumps(done))
+    assert RUNS.run_status(run, 100, None, extra) == "done"
+    assert RUNS.run_status(run, 100, None, [*extra, "threads=2", "device=cpu"]) == "done"
+    assert RUNS.run_status(run, 200, None, extra) == "extend"
+    assert RUNS.run_status(run, 100, None, ["model.dim=16"]) == "stale"
+    changed = dataclasses.replace(entry, overrides=("loss.aa=0", "loss.anchor=1"))
+    assert RUNS.run_status(RUNS.Run(changed, "ideal", 0, run.run_dir, "ideal"), 100, None,
+                           extra) == "stale"
+    capped = {**done, "steps": 60, "max_train_minutes": 5.0}
+    (run.run_dir / "DONE").write_text(json.dumps(capped))
+    assert RUNS.run_status(run, 100, 5.0, extra) == "done", "its budget was the time cap"
+    assert RUNS.run_status(run, 100, 9.0, extra) == "extend"
+    moved = RUNS.set_aside(run)
+    assert moved.name.startswith("run.stale-") and (moved / "DONE").is_file()
+    assert RUNS.run_status(run, 100, None, extra) == "new"
 
 
-def test_learning_curves_read_the_runs_evaluations(tmp_path):
-    import json
+# --------------------------------------------------------------------------- numbers
+def test_mean_and_spread_on_constructed_numbers():
+    s = REPORT.spread_stats([0.2, 0.3, 0.25, float("nan")])
+    assert s["n"] == 3 and math.isclose(s["mean"], 0.25) and math.isclose(s["spread"], 0.05)
+    assert math.isclose(s["std"], math.sqrt((0.05**2 * 2) / 3))
+    assert REPORT.format_stat(s) == "0.250 ± 0.050"
+    assert REPORT.format_stat(REPORT.spread_stats([0.1234])) == "0.123"
+    assert REPORT.format_stat(None) == "–" and REPORT.spread_stats([]) is None
+    assert REPORT.score({"sampled/whdr": 0.4}, "balanced/whdr") == 0.4
+    assert REPORT.score({"all/whdr": "nan"}, "all/whdr") is None
 
-    run = tmp_path / "runs" / "liet"
-    run.mkdir(parents=True)
-    recs = [{"step": 10, "g/total": 1.0}, {"step": 250, "eval/sampled/whdr": 0.41},
-            {"step": 500, "eval/balanced/whdr": 0.3}]  # logged before / after the rename
-    (run / "log.jsonl").write_text("\n".join(json.dumps(r) for r in recs) + "\nnot json\n")
-    text = REPRODUCE.learning_curves(tmp_path, ["liet", "absent"])
-    assert text.splitlines()[0] == "| model | it 250 | it 500 |"
-    assert text.splitlines()[2] == "| liet | 0.410 | 0.300 |"
-    assert REPRODUCE.learning_curves(tmp_path, ["absent"]) == ""
+
+def test_flatness_verdicts_on_constructed_curves():
+    steps = [100, 200, 300, 400]
+    flat = [dict(zip(steps, v)) for v in ([0.50, 0.30, 0.250, 0.245], [0.55, 0.35, 0.300, 0.305])]
+    f = REPORT.flatness(flat)
+    assert f["start"] == 300 and f["end"] == 400 and f["n"] == 2
+    assert math.isclose(f["delta"], 0.0) and math.isclose(f["spread"], 0.03)
+    assert f["verdict"] == "flat"
+    moving = [dict(zip(steps, v)) for v in ([0.5, 0.4, 0.30, 0.20], [0.5, 0.4, 0.31, 0.21])]
+    m = REPORT.flatness(moving)
+    assert math.isclose(m["delta"], -0.10) and m["verdict"] == "still moving"
+    assert REPORT.flatness(moving[:1])["verdict"] == "no spread (1 seed)"
+    assert REPORT.flatness([{400: 0.2}])["verdict"] == "too few evaluations"
+    assert REPORT.flatness([])["verdict"] == "too few evaluations"
+    # only the steps every seed evaluated at count
+    ragged = [dict(zip(steps, [0.5, 0.4, 0.3, 0.2])), dict(zip(steps[:3], [0.5, 0.4, 0.3]))]
+    assert REPORT.flatness(ragged)["end"] == 300
+
+
+def test_check_verdicts_on_constructed_numbers():
+    v = REPORT.check_verdict
+    assert v([0.30, 0.32], [0.40, 0.45])["verdict"] == "yes, beyond the seed spread"
+    assert v([0.30, 0.42], [0.40, 0.45])["verdict"] == "yes, within the seed spread"
+    assert v([0.50, 0.52], [0.40, 0.45])["verdict"] == "no, beyond the seed spread"
+    assert v([0.3], [0.367])["verdict"].startswith("yes (one value each")
+    assert v([], [0.3])["verdict"] == "missing"
+    leak = v([0.95, 1.08], [0.66, 0.70], "closer_to_1")
+    assert leak["verdict"] == "yes, beyond the seed spread"
+    assert math.isclose(leak["margin"], (0.34 + 0.30) / 2 - (0.05 + 0.08) / 2)
+
+
+def test_tables_render_with_missing_runs(tmp_path):
+    entries = REPRODUCE.select_entries("usi3d,liet_anchored,liet_anchored_no_aa", None)
+    runs = RUNS.plan(entries, tmp_path, ["ideal"], ["ideal"], None, 1)
+    first = next(r for r in runs if r.entry.name == "liet_anchored" and r.seed == 0)
+    scores = {first.key: {"balanced/whdr": 0.25, "balanced/whdr_shadow_edge": 0.30,
+                          "shadow_leakage": 0.9, "lidar_path/rank_corr": 0.85,
+                          "train": {"steps": 8, "iters": 8, "seconds": 90.0, "device": "cpu",
+                                    "threads": 1, "parallel_jobs": 2}}}
+    summary = REPORT.summarize(entries, runs, scores, ["ideal"])
+    assert summary["ideal"]["liet_anchored"]["n"] == 1
+    assert summary["ideal"]["liet_anchored"]["planned"] == 3
+    assert summary["ideal"]["usi3d"]["n"] == 0
+    baselines = {"ideal": {"retinex": {"balanced/whdr": 0.156,
+                                       "balanced/whdr_shadow_edge": 0.367,
+                                       "scored_on": "ideal"}}}
+    checks = REPORT.run_checks(REPRODUCE.CHECKS, summary, baselines)
+    by = {(c["title"], c["metric"]): c for c in checks}
+    assert by[("liet_anchored beats Retinex on shadow-edge WHDR", REPRODUCE.SHADOW_EDGE)][
+        "verdict"].startswith("yes")
+    assert by[("anchored LIET beats USI3D on balanced WHDR", "balanced/whdr")]["verdict"] == "missing"
+    assert by[("iid_li beats Retinex on shadow-edge WHDR", REPRODUCE.SHADOW_EDGE)][
+        "verdict"].startswith("not in this study")
+    md, verdicts = REPORT.render_markdown(
+        command="python benchmarks/reproduce.py", modes=["ideal"], entries=entries, runs=runs,
+        summary=summary, baselines=baselines, lidar_fill={}, checks=checks,
+        lidar_path_entries={"liet_anchored", "liet_anchored_no_aa"})
+    rows = {line.split(" | ")[0].strip("| "): line for line in md.splitlines()
+            if line.startswith("| ")}
+    assert rows["liet_anchored"].startswith("| liet_anchored | 1/3 | 0.250 | – | 0.300 |")
+    assert "| 0.85 |" in rows["liet_anchored"] and "8 it, 1.5 min, cpu (1 thr × 2 jobs)" in md
+    assert rows["usi3d ²"].startswith("| usi3d ² | 0/3 | – |")
+    assert rows["retinex ¹"].startswith("| retinex ¹ | – | 0.156 |")
+    assert "half the range" in md and verdicts == []
 
 
 def test_scores_are_cached_until_the_checkpoint_changes(tiny_data, tmp_path, monkeypatch):
-    import json
-    import os
-
     import liet
-    import liet.eval
 
     calls = []
-    real = liet.eval.evaluate_model
+    real = SCORES.score_model
 
-    def counting(model, root, **kw):
+    def counting(model, root, device="cpu"):
         calls.append(type(model).__name__)
-        return real(model, root, **kw)
+        return real(model, root, device)
 
-    monkeypatch.setattr(liet.eval, "evaluate_model", counting)
-    run = tmp_path / "runs" / "liet"
-    (run / "checkpoints").mkdir(parents=True)
-    ckpt = run / "checkpoints" / "model.safetensors"
-    liet.save_model(liet.create_model("liet", dim=8, style_dim=4, mlp_dim=16, n_layer=3,
-                                      n_res=1, dis_dim=8), ckpt)
-    (run / "DONE").write_text(json.dumps({"steps": 3, "seconds": 1.0}))
-    first = REPRODUCE.evaluate_all(tmp_path, tiny_data, ["liet"])
-    n = len(REPRODUCE.BASELINES) + len(REPRODUCE.DIAGNOSTICS) + 1
-    assert len(calls) == n
-    assert {"lidar_as_albedo", "liet_lidar_path"} <= set(first)
-    assert (run / "eval_test.json").is_file() and first["liet"]["train"]["steps"] == 3
-    again = REPRODUCE.evaluate_all(tmp_path, tiny_data, ["liet"])
-    assert len(calls) == n, "nothing re-scored"
-    assert again["liet"]["all/whdr"] == first["liet"]["all/whdr"]
+    monkeypatch.setattr(SCORES, "score_model", counting)
+    run = RUNS.Run(REPRODUCE.STUDY["liet"], "ideal", 0, tmp_path / "runs" / "liet", "ideal")
+    ckpt = run.run_dir / "checkpoints" / "model.safetensors"
+    ckpt.parent.mkdir(parents=True)
+    liet.save_model(liet.create_model("liet", **{k: v for k, v in TINY_MODEL.items()
+                                                 if k != "densifier_width"}), ckpt)
+    (run.run_dir / "DONE").write_text(json.dumps({"steps": 3, "seconds": 1.0}))
+    roots = {"ideal": tiny_data}
+    digests = {"ideal": {"scenes": SCORES.scene_digest(tiny_data),
+                         "lidar": SCORES.lidar_digest(tiny_data)}}
+    first = SCORES.score_runs([run], roots, digests)[run.key]
+    assert len(calls) == 1
+    assert "lidar_path/rank_corr" in first and first["train"]["steps"] == 3
+    assert (run.run_dir / "eval_test.json").is_file()
+    again = SCORES.score_runs([run], roots, digests)[run.key]
+    assert len(calls) == 1, "nothing re-scored"
+    assert again["all/whdr"] == first["all/whdr"]
     os.utime(ckpt, ns=(ckpt.stat().st_atime_ns, ckpt.stat().st_mtime_ns + 10**9))
-    REPRODUCE.evaluate_all(tmp_path, tiny_data, ["liet"])
-    assert len(calls) == n + 2, "a new checkpoint is re-scored (the model and its LiDAR path)"
+    SCORES.score_runs([run], roots, digests)
+    assert len(calls) == 2, "a new checkpoint is re-scored"
+    SCORES.score_runs([run], roots, {"ideal": {**digests["ideal"], "lidar": "other"}})
+    assert len(calls) == 3, "another dataset is re-scored"
+
+
+# --------------------------------------------------------------------------- end to end
+@pytest.fixture(scope="module")
+def judged_data(tmp_path_factory):
+    """A tiny dataset (4 train, 2 test scenes) at 96 x 128: large enough for the balanced
+    judgments and shadow-edge pairs that the 64 x 80 scenes of tests/train's tiny dataset
+    lack, so every figure of the tables and the curves exists."""
+    from liet.data import ensure_synthetic_dataset
+
+    root = tmp_path_factory.mktemp("judged") / "ideal"
+    return ensure_synthetic_dataset(root, n_train=4, n_test=2, n_domain=4, height=96,
+                                    width=128, progress=False, lidar="ideal")
+
+
+def test_the_driver_trains_scores_and_reports_end_to_end(judged_data, tmp_path, monkeypatch,
+                                                         capsys):
+    monkeypatch.setenv("OMP_WAIT_POLICY", "PASSIVE")
+    out = tmp_path / "study"
+    tiny = [f"model.{k}={v}" for k, v in TINY_MODEL.items()]
+    argv = ["--out", str(out), "--only", "usi3d,liet_anchored", "--modes", "ideal",
+            "--seeds", "2", "--iters", "2", "--eval-every", "1", "--eval-device", "cpu",
+            "--dataset", f"ideal={judged_data}", "--curves", str(tmp_path / "curves.png"),
+            "--figure", str(tmp_path / "results.png"), "device=cpu", "data.crop=64", *tiny]
+    assert REPRODUCE.main(argv) == 0
+    keys = ["usi3d/any/seed0", "usi3d/any/seed1", "liet_anchored/ideal/seed0",
+            "liet_anchored/ideal/seed1"]
+    assert sorted(str(p.relative_to(out / "runs").parent) for p in
+                  (out / "runs").glob("*/*/*/DONE")) == sorted(keys)
+    for key in keys:
+        run_dir = out / "runs" / key
+        done = json.loads((run_dir / "DONE").read_text())
+        assert done["steps"] == 2 and done["iters"] == 2 and done["threads"] >= 1
+        assert done["parallel_jobs"] == 2 and done["sessions"] == 1 and done["device"] == "cpu"
+        assert done["seconds"] > 0 and len(done["load_start"]) == 3
+        assert done["fingerprint"] == json.loads((run_dir / "STUDY.json").read_text())[
+            "fingerprint"]
+        scores = json.loads((run_dir / "eval_test.json").read_text())["results"]
+        assert "balanced/whdr" in scores and "shadow_leakage" in scores
+        assert ("lidar_path/rank_corr" in scores) == key.startswith("liet")
+        curve = REPORT.read_curve(run_dir)
+        assert sorted(curve) == [1, 2] and "balanced/whdr" in curve[2]
+    for name in SCORES.BASELINES:
+        assert len(list((out / "baselines").glob(f"{name}-*.json"))) == 1
+    assert (out / "baselines" / "lidar_fill-ideal.json").is_file()
+    result = json.loads((out / "results.json").read_text())
+    anchored = result["summary"]["ideal"]["liet_anchored"]
+    assert anchored["n"] == 2 and anchored["metrics"]["balanced/whdr"]["n"] == 2
+    assert result["summary"]["ideal"]["usi3d"]["mode"] == "any"
+    assert {c["verdict"] for c in result["checks"] if c["a"] == "liet_anchored"
+            and c["b"] == "usi3d"} - {"missing"}, "the comparison has numbers"
+    assert {v["entry"] for v in result["flatness"]} == {"usi3d", "liet_anchored"}
+    md = (out / "results.md").read_text()
+    assert "## Sensor mode `ideal`" in md and "| liet_anchored | 2 |" in md
+    assert "| usi3d ² | 2 |" in md and "## Decisive checks" in md and "Flatness" in md
+    png = (tmp_path / "curves.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) < 300_000
+    assert (tmp_path / "results.png").stat().st_size < 1_500_000
+    # a rerun reuses every run and every cached score
+    stamps = {k: (out / "runs" / k / "eval_test.json").stat().st_mtime_ns for k in keys}
+    capsys.readouterr()
+    assert REPRODUCE.main([*argv, "--no-pictures"]) == 0
+    printed = capsys.readouterr().out
+    assert printed.count("finished before: reusing it") == 4 and "[score]" not in printed
+    assert stamps == {k: (out / "runs" / k / "eval_test.json").stat().st_mtime_ns for k in keys}
