@@ -338,7 +338,8 @@ def train_runs(runs: Sequence[Run], iters: int, minutes: float | None, eval_ever
     per-operation overheads, so two one-thread runs side by side finish about twice as
     fast as two two-thread runs one after the other (benchmarks/RESULTS.md). A run's
     output goes to ``<run_dir>/train.log``. Ctrl-C (or SIGTERM) stops the running
-    recipes, which checkpoint; the next call resumes them.
+    recipes (one SIGINT each: they finish their step and checkpoint), records their
+    sessions and re-raises ``KeyboardInterrupt``; the next call resumes them.
     """
     threads = threads or max(1, (os.cpu_count() or 1) // max(1, jobs))
     for item in extra:
@@ -361,7 +362,10 @@ def train_runs(runs: Sequence[Run], iters: int, minutes: float | None, eval_ever
         cmd = train_command(run, iters, minutes, threads, eval_every, extra, data_roots)
         print(f"[{run.key}] {' '.join(cmd[1:])}", flush=True)
         log = open(run.run_dir / "train.log", "a")
-        proc = subprocess.Popen(cmd, cwd=cwd, stdout=log, stderr=subprocess.STDOUT)
+        # its own session: a Ctrl-C in the terminal reaches the driver only, which passes
+        # exactly one SIGINT on (a second one would stop a recipe before it checkpoints)
+        proc = subprocess.Popen(cmd, cwd=cwd, stdout=log, stderr=subprocess.STDOUT,
+                                start_new_session=True)
         log.close()
         running[run.key] = (proc, time.perf_counter(), _load(), run)
 
@@ -379,6 +383,10 @@ def train_runs(runs: Sequence[Run], iters: int, minutes: float | None, eval_ever
         else:
             print(f"[{key}] done: {steps} iterations in {seconds:.0f} s", flush=True)
 
+    def on_sigterm(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, on_sigterm)
     try:
         while queue or running:
             while queue and len(running) < max(1, jobs):
@@ -402,4 +410,6 @@ def train_runs(runs: Sequence[Run], iters: int, minutes: float | None, eval_ever
                 proc.wait()
             reap(key, proc, t0, load0, run)
         raise
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     return failed

@@ -306,8 +306,13 @@ def main(argv: list[str] | None = None) -> int:
         for r in runs:
             if status[r.key] == "done":
                 print(f"[{r.key}] finished before: reusing it", flush=True)
-        failed = runs_mod.train_runs(todo, args.iters, minutes, eval_every, args.overrides,
-                                     args.jobs, given, threads=args.threads or None, cwd=REPO)
+        try:
+            failed = runs_mod.train_runs(todo, args.iters, minutes, eval_every, args.overrides,
+                                         args.jobs, given, threads=args.threads or None,
+                                         cwd=REPO)
+        except KeyboardInterrupt:
+            print("[study] stopped; rerun the same command to resume", flush=True)
+            return 130
 
     from liet.runtime import resolve_device
 

@@ -338,3 +338,58 @@ def test_the_driver_trains_scores_and_reports_end_to_end(judged_data, tmp_path, 
     printed = capsys.readouterr().out
     assert printed.count("finished before: reusing it") == 4 and "[score]" not in printed
     assert stamps == {k: (out / "runs" / k / "eval_test.json").stat().st_mtime_ns for k in keys}
+
+
+_FAKE_RECIPE = r"""
+import json, pathlib, signal, sys, time
+run_dir, how = pathlib.Path(sys.argv[1]), sys.argv[2]
+signals = []
+signal.signal(signal.SIGINT, lambda s, f: signals.append(s))
+(run_dir / "started").write_text("1")
+if how == "fail":
+    sys.exit(3)
+if how == "ok":
+    (run_dir / "log.jsonl").write_text(json.dumps({"step": 7}) + "\n")
+    sys.exit(0)
+while not signals:
+    time.sleep(0.02)
+time.sleep(0.3)  # a second SIGINT would arrive meanwhile
+(run_dir / "signals").write_text(str(len(signals)))
+sys.exit(130)
+"""
+
+
+def test_the_queue_records_sessions_failures_and_passes_one_interrupt_on(tmp_path, monkeypatch):
+    import sys
+    import time
+
+    hows = {"liet": "ok", "liet_no_aa": "fail", "liet_no_in": "wait"}
+    runs = [RUNS.Run(REPRODUCE.STUDY[n], "ideal", 0, tmp_path / n, "ideal") for n in hows]
+    monkeypatch.setattr(RUNS, "train_command", lambda run, *a, **k: [
+        sys.executable, "-c", _FAKE_RECIPE, str(run.run_dir), hows[run.entry.name]])
+    real_sleep = time.sleep
+
+    def sleep(seconds):  # the driver's poll: Ctrl-C once the other two runs are reaped
+        real_sleep(0.02)
+        if (tmp_path / "liet_no_in" / "started").is_file() and all(
+                (tmp_path / n / "sessions.jsonl").is_file() for n in ("liet", "liet_no_aa")):
+            monkeypatch.setattr(RUNS.time, "sleep", real_sleep)  # once
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(RUNS.time, "sleep", sleep)
+    with pytest.raises(KeyboardInterrupt):
+        RUNS.train_runs(runs, 7, None, 1, [], jobs=3, threads=1)
+    assert (tmp_path / "liet_no_in" / "signals").read_text() == "1", "exactly one SIGINT"
+    sessions = {n: [json.loads(x) for x in (tmp_path / n / "sessions.jsonl").read_text().splitlines()]
+                for n in hows}
+    assert [s["exit"] for s in sessions["liet"]] == [0]
+    assert [s["exit"] for s in sessions["liet_no_aa"]] == [3]
+    assert [s["exit"] for s in sessions["liet_no_in"]] == [130]
+    done = RUNS.read_done(tmp_path / "liet")
+    assert done["steps"] == 7 and done["sessions"] == 1 and done["parallel_jobs"] == 3
+    assert done["fingerprint"] == RUNS.fingerprint(REPRODUCE.STUDY["liet"], [])
+    assert RUNS.read_done(tmp_path / "liet_no_aa") is None
+    assert RUNS.read_done(tmp_path / "liet_no_in") is None
+    failed = RUNS.train_runs(runs[1:2], 7, None, 1, [], jobs=1, threads=1, poll_seconds=0.05)
+    assert failed == runs[1:2]
+    assert len((tmp_path / "liet_no_aa" / "sessions.jsonl").read_text().splitlines()) == 2
