@@ -137,20 +137,30 @@ def _tiles(root: Path, name: str, models: Mapping[str, Any], ground_truth: bool
     return labels, tiles
 
 
-def _compose(labels: Sequence[str], rows: Sequence[Sequence[np.ndarray]], scale: float
-             ) -> np.ndarray:
+def _text(width: int, height: int, label: str) -> np.ndarray:
+    import cv2
+
+    panel = np.full((height, width, 3), 255, np.uint8)
+    for j, line in enumerate(label.split("|")):
+        cv2.putText(panel, line, (3, 14 + 14 * j), cv2.FONT_HERSHEY_SIMPLEX, 0.38, (0, 0, 0), 1,
+                    cv2.LINE_AA)
+    return panel
+
+
+def _compose(labels: Sequence[str], rows: Sequence[Sequence[np.ndarray]], scale: float,
+             transpose: bool = False) -> np.ndarray:
+    """One row per scene with the labels above the columns; ``transpose``: one row per
+    label (written at its left), one column per scene (for wide frames such as KITTI's)."""
     import cv2
 
     h0, w0 = rows[0][0].shape[:2]
     w, h = max(1, round(w0 * scale)), max(1, round(h0 * scale))
-    head = np.full((34, w * len(labels), 3), 255, np.uint8)
-    for i, label in enumerate(labels):
-        for j, line in enumerate(label.split("|")):
-            cv2.putText(head, line, (i * w + 3, 14 + 14 * j), cv2.FONT_HERSHEY_SIMPLEX, 0.38,
-                        (0, 0, 0), 1, cv2.LINE_AA)
-    body = [np.hstack([cv2.resize(t, (w, h), interpolation=cv2.INTER_AREA) for t in row])
-            for row in rows]
-    return np.vstack([head, *body])
+    tiles = [[cv2.resize(t, (w, h), interpolation=cv2.INTER_AREA) for t in row] for row in rows]
+    if transpose:
+        return np.vstack([np.hstack([_text(130, h, label), *(row[i] for row in tiles)])
+                          for i, label in enumerate(labels)])
+    head = np.hstack([_text(w, 34, label) for label in labels])
+    return np.vstack([head, *(np.hstack(row) for row in tiles)])
 
 
 def decomposition_figure(path: Path, root: Path, names: Sequence[str],
@@ -158,7 +168,8 @@ def decomposition_figure(path: Path, root: Path, names: Sequence[str],
                          max_bytes: int = 1_500_000, min_tile: int = 150) -> Path:
     """Input, LiDAR, (true albedo,) then each model's albedo x_RI, LiDAR-path albedo x_RL
     (models with a LiDAR path) and shade x_SI, one row per scene of ``names``; labelled
-    columns. Tiles shrink until the PNG is under ``max_bytes`` (not below ``min_tile``
+    columns (frames more than twice as wide as high: one column per scene, labelled
+    rows). Tiles shrink until the PNG is under ``max_bytes`` (not below ``min_tile``
     pixels wide)."""
     import cv2
 
@@ -167,10 +178,11 @@ def decomposition_figure(path: Path, root: Path, names: Sequence[str],
         labels, tiles = _tiles(root, name, models, ground_truth)
         rows.append(tiles)
     assert labels is not None, "no scenes"
-    w0 = rows[0][0].shape[1]
+    h0, w0 = rows[0][0].shape[:2]
+    transpose = w0 > 2 * h0
     scale = 1.0
     while True:
-        picture = _compose(labels, rows, scale)
+        picture = _compose(labels, rows, scale, transpose)
         ok, data = cv2.imencode(".png", picture[:, :, ::-1], [cv2.IMWRITE_PNG_COMPRESSION, 9])
         if len(data) <= max_bytes or w0 * scale * 0.85 < min_tile:
             break

@@ -393,3 +393,37 @@ def test_the_queue_records_sessions_failures_and_passes_one_interrupt_on(tmp_pat
     failed = RUNS.train_runs(runs[1:2], 7, None, 1, [], jobs=1, threads=1, poll_seconds=0.05)
     assert failed == runs[1:2]
     assert len((tmp_path / "liet_no_aa" / "sessions.jsonl").read_text().splitlines()) == 2
+
+
+def test_kitti_frames_go_to_their_own_figure(tmp_path, capsys):
+    import numpy as np
+
+    import liet
+    from liet.data.io import write_image
+
+    kitti = tmp_path / "kitti"
+    for sub in ("image_2", "velodyne", "calib"):
+        (kitti / sub).mkdir(parents=True)
+    p2 = " ".join(f"{v:.6e}" for v in [50.0, 0, 96, 0, 0, 50.0, 32, 0, 0, 0, 1, 0])
+    eye3 = " ".join(f"{v:.1f}" for v in np.eye(3).ravel())
+    eye34 = " ".join(f"{v:.1f}" for v in np.eye(3, 4).ravel())
+    rng = np.random.default_rng(0)
+    for frame in ("000000", "000001", "000002"):
+        write_image(kitti / "image_2" / f"{frame}.png", rng.random((64, 192, 3)))
+        (kitti / "calib" / f"{frame}.txt").write_text(
+            f"P2: {p2}\nR0_rect: {eye3}\nTr_velo_to_cam: {eye34}\n")
+        pts = np.column_stack([rng.uniform(-8, 8, 300), rng.uniform(-2, 2, 300),
+                               np.full(300, 5.0), rng.random(300)]).astype(np.float32)
+        pts.tofile(kitti / "velodyne" / f"{frame}.bin")
+    tiny = {k: v for k, v in TINY_MODEL.items() if k != "densifier_width"}
+    models = {"usi3d": liet.create_model("usi3d", **tiny), "liet": liet.create_model("liet", **tiny)}
+    path = tmp_path / "figures" / "results_kitti.png"
+    REPRODUCE._kitti_figure(kitti, None, tmp_path / "study", path, models)
+    assert sorted(p.name for p in (tmp_path / "study" / "kitti" / "image").iterdir()) == [
+        "000000.png", "000001.png"], "the first two frames"
+    import cv2
+
+    picture = cv2.imread(str(path))
+    rows = 2 + 2 + 3  # input, LiDAR; usi3d albedo, shade; liet albedo, x_RL, shade
+    assert picture.shape[0] == rows * 64 and picture.shape[1] == 130 + 2 * 192
+    assert "non-commercial" in capsys.readouterr().out
