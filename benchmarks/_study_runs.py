@@ -123,17 +123,18 @@ def plan(entries: Sequence[Entry], out: Path, modes: Sequence[str],
         out: the study folder (runs go to ``<out>/runs/<entry>/<mode>/seed<k>``).
         modes: the modes of headline entries (and of entries with their own seed count).
         ablation_modes: the modes of the other entries.
-        seeds: the seeds of entries that set their own count (``None``: ``0..seeds-1``).
+        seeds: the seeds of the headline entries (``None``: ``0..entry.seeds-1``); other
+            entries with their own count run seeds ``0..entry.seeds-1``.
         ablation_seeds: the number of seeds of the other entries (seeds ``0..n-1``).
     """
     runs = []
     for index, entry in enumerate(entries):
         own = entry.headline or entry.seeds is not None
         entry_modes = entry.modes or (modes if own else ablation_modes)
-        if entry.seeds is not None and seeds is None:
-            entry_seeds: Sequence[int] = range(entry.seeds)
-        elif own and seeds is not None:
-            entry_seeds = seeds
+        if entry.headline and seeds is not None:
+            entry_seeds: Sequence[int] = seeds
+        elif entry.seeds is not None:
+            entry_seeds = range(entry.seeds)
         else:
             entry_seeds = range(ablation_seeds)
         run_modes = [ANY_MODE] if entry.lidar_free else list(entry_modes)

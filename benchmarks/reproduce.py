@@ -324,7 +324,7 @@ def main(argv: list[str] | None = None) -> int:
     lidar_fill = scores_mod.score_lidar_fill(out, roots, digests, device=device)
     summary = report.summarize(entries, runs, scores, table_modes)
     checks = report.run_checks(CHECKS, summary, baselines)
-    notes = _notes(roots, digests, runs, modes)
+    notes = _notes(roots, digests, runs, modes) + _machine_notes(scores)
     command = "python benchmarks/reproduce.py" + (" " + shlex.join(argv) if argv else "")
     md, verdicts = report.render_markdown(
         command=command, modes=table_modes, entries=entries, runs=runs, summary=summary,
@@ -375,7 +375,9 @@ def main(argv: list[str] | None = None) -> int:
 def _notes(roots, digests, runs, modes) -> list[str]:
     notes = []
     scenes = {d["scenes"] for d in digests.values()}
-    if len(scenes) == 1:
+    if len(roots) < 2:
+        pass
+    elif len(scenes) == 1:
         notes.append("The datasets of " + ", ".join(f"`{m}`" for m in roots) + " hold the same "
                      "test images, ground truth and judgments (digest " + next(iter(scenes)) +
                      "): baselines and LiDAR-free runs are scored once.")
@@ -396,6 +398,25 @@ def _notes(roots, digests, runs, modes) -> list[str]:
     if lidar_free:
         notes.append(f"LiDAR-free entries ({', '.join(lidar_free)}) trained on the "
                      f"`{modes[0]}` dataset.")
+    return notes
+
+
+def _machine_notes(scores: dict) -> list[str]:
+    """Where the finished runs trained, and the machine's load average meanwhile."""
+    hosts: dict[str, dict] = {}
+    for r in scores.values():
+        t = r.get("train") or {}
+        m = t.get("machine") or {}
+        h = hosts.setdefault(m.get("host", "?"), {"cpus": m.get("cpus"), "gpu": m.get("gpu"),
+                                                  "load": [], "runs": 0})
+        h["runs"] += 1
+        h["load"] += [x[0] for x in (t.get("load_start"), t.get("load_end")) if x]
+    notes = []
+    for host, h in hosts.items():
+        load = (f"; 1-min load average {min(h['load']):.1f}-{max(h['load']):.1f} at the runs' "
+                "starts and ends" if h["load"] else "")
+        gpu = f", {h['gpu']}" if h["gpu"] else ""
+        notes.append(f"Machine `{host}` ({h['cpus']} CPUs{gpu}): {h['runs']} runs{load}.")
     return notes
 
 

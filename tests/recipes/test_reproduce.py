@@ -427,3 +427,12 @@ def test_kitti_frames_go_to_their_own_figure(tmp_path, capsys):
     rows = 2 + 2 + 3  # input, LiDAR; usi3d albedo, shade; liet albedo, x_RL, shade
     assert picture.shape[0] == rows * 64 and picture.shape[1] == 130 + 2 * 192
     assert "non-commercial" in capsys.readouterr().out
+
+
+def test_entries_with_their_own_seed_count_keep_it():
+    entries = REPRODUCE.select_entries(None, "paper_size")
+    runs = RUNS.plan(entries, REPRODUCE.REPO / "x", ["ideal", "intensity"], ["ideal"], [0, 1], 3)
+    assert sorted(r.key for r in runs if r.entry.name == "liet_paper_size") == [
+        "liet_paper_size/ideal/seed0", "liet_paper_size/intensity/seed0"]
+    assert [r.key for r in runs if r.entry.name == "usi3d_paper_size"] == [
+        "usi3d_paper_size/any/seed0"]
