@@ -60,6 +60,11 @@ CURVE_METRICS: list[tuple[str, str]] = [
     ("balanced/whdr", "balanced WHDR"),
     ("balanced/whdr_shadow_edge", "shadow-edge WHDR (balanced)"),
 ]
+#: Curves shown for LIET entries too (no flatness verdict): the LiDAR path during training.
+LIDAR_CURVES: list[tuple[str, str]] = [
+    ("lidar_path/rank_corr", "x_RL rank correlation with the intensity"),
+    ("lidar_path/aa", "L_AA on the test split"),
+]
 SPREAD_NOTE = ("mean ± spread over seeds; spread = half the range (max − min) / 2 (the "
                "standard deviation is in results.json); n = finished seeds (of those planned)")
 
@@ -172,6 +177,32 @@ def format_budget(b: Mapping[str, Any] | None) -> str:
 
 
 # --------------------------------------------------------------------------- curves
+def _eval_records(path: Path, stamp: tuple[int, int]) -> dict[int, dict[str, Any]]:
+    """Every ``eval/*`` figure of a ``log.jsonl`` by step (the last value of a step logged
+    again after a resume); cached per file state (``stamp``: size, mtime)."""
+    key = (str(path), stamp)
+    if key in _EVAL_CACHE:
+        return _EVAL_CACHE[key]
+    out: dict[int, dict[str, Any]] = {}
+    with open(path) as f:
+        for line in f:
+            if '"eval/' not in line:
+                continue  # the training-loss records: most of the file
+            try:
+                rec = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            if not isinstance(rec, dict) or "step" not in rec:
+                continue
+            out.setdefault(int(rec["step"]), {}).update(
+                {k[len("eval/"):]: v for k, v in rec.items() if k.startswith("eval/")})
+    _EVAL_CACHE[key] = out
+    return out
+
+
+_EVAL_CACHE: dict[tuple[str, tuple[int, int]], dict[int, dict[str, Any]]] = {}
+
+
 def read_curve(run_dir: Path, metrics: Sequence[str] = tuple(k for k, _ in CURVE_METRICS)
                ) -> dict[int, dict[str, float]]:
     """``{step: {metric: value}}`` of the run's test evaluations (``eval/<metric>`` in
@@ -180,17 +211,12 @@ def read_curve(run_dir: Path, metrics: Sequence[str] = tuple(k for k, _ in CURVE
     curve: dict[int, dict[str, float]] = {}
     if not log.is_file():
         return curve
-    for line in log.read_text().splitlines():
-        try:
-            rec = json.loads(line)
-        except json.JSONDecodeError:
-            continue
-        if not isinstance(rec, dict) or "step" not in rec:
-            continue
+    st = log.stat()
+    for step, rec in _eval_records(log, (st.st_size, st.st_mtime_ns)).items():
         for m in metrics:
-            v = score(rec, f"eval/{m}")
+            v = score(rec, m)
             if v is not None:
-                curve.setdefault(int(rec["step"]), {})[m] = v
+                curve.setdefault(step, {})[m] = v
     return curve
 
 
@@ -377,7 +403,8 @@ def curves_tables(mode: str, entries: Sequence[Entry], runs: Sequence[Run]
     """Markdown: for each curve metric, the seed-mean test figure at each evaluation, and
     the flatness verdicts; plus the verdicts as records."""
     parts, verdicts = [], []
-    for metric, label in CURVE_METRICS:
+    judged = {m for m, _ in CURVE_METRICS}
+    for metric, label in [*CURVE_METRICS, *LIDAR_CURVES]:
         rows, steps_all = {}, set()
         for entry in entries:
             per_seed = curves_of(runs, entry.name, mode, metric)
@@ -386,14 +413,16 @@ def curves_tables(mode: str, entries: Sequence[Entry], runs: Sequence[Run]
             mc = mean_curve(per_seed)
             rows[entry.name] = mc
             steps_all |= set(mc)
-            verdicts.append({"entry": entry.name, "mode": mode, "metric": metric,
-                             **flatness(per_seed)})
+            if metric in judged:
+                verdicts.append({"entry": entry.name, "mode": mode, "metric": metric,
+                                 **flatness(per_seed)})
         if not rows:
             continue
         steps = sorted(steps_all)
         lines = [_row(["entry", *(f"it {s}" for s in steps)]), "|" + "---|" * (len(steps) + 1)]
         for name, mc in rows.items():
-            lines.append(_row([name, *(f"{mc[s]['mean']:.3f}" if s in mc else "–"
+            digits = 4 if metric.endswith("/aa") else 3
+            lines.append(_row([name, *(f"{mc[s]['mean']:.{digits}f}" if s in mc else "–"
                                        for s in steps)]))
         parts.append(f"{label}, seed mean at each test evaluation:\n\n" + "\n".join(lines))
     mine = [v for v in verdicts if v["mode"] == mode]

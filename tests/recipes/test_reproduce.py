@@ -328,6 +328,7 @@ def test_the_driver_trains_scores_and_reports_end_to_end(judged_data, tmp_path, 
     md = (out / "results.md").read_text()
     assert "## Sensor mode `ideal`" in md and "| liet_anchored | 2 |" in md
     assert "| usi3d ² | 2 |" in md and "## Decisive checks" in md and "Flatness" in md
+    assert "x_RL rank correlation with the intensity, seed mean" in md
     png = (tmp_path / "curves.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) < 300_000
     assert (tmp_path / "results.png").stat().st_size < 1_500_000
@@ -436,3 +437,18 @@ def test_entries_with_their_own_seed_count_keep_it():
         "liet_paper_size/ideal/seed0", "liet_paper_size/intensity/seed0"]
     assert [r.key for r in runs if r.entry.name == "usi3d_paper_size"] == [
         "usi3d_paper_size/any/seed0"]
+
+
+def test_learning_curves_read_the_runs_evaluations(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    recs = [{"step": 10, "g/total": 1.0}, {"step": 250, "eval/sampled/whdr": 0.41},
+            {"step": 500, "eval/balanced/whdr": 0.35, "eval/lidar_path/aa": 0.07},
+            {"step": 500, "eval/balanced/whdr": 0.30}]  # logged again after a resume
+    (run / "log.jsonl").write_text("\n".join(json.dumps(r) for r in recs) + "\nnot json\n")
+    assert REPORT.read_curve(run) == {250: {"balanced/whdr": 0.41}, 500: {"balanced/whdr": 0.30}}
+    assert REPORT.read_curve(run, ["lidar_path/aa"]) == {500: {"lidar_path/aa": 0.07}}
+    assert REPORT.read_curve(tmp_path / "absent") == {}
+    with open(run / "log.jsonl", "a") as f:  # the file grows: read again
+        f.write(json.dumps({"step": 750, "eval/balanced/whdr": 0.28}) + "\n")
+    assert sorted(REPORT.read_curve(run)) == [250, 500, 750]
