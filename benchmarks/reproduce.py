@@ -289,7 +289,11 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
     stale = [r for r in runs if status[r.key] == "stale"]
-    if stale and not args.eval_only:
+    if stale and args.eval_only:  # trained with other settings: not this entry's numbers
+        print("[study] not reported (stale: trained with other settings than their entries' "
+              "now): " + ", ".join(r.key for r in stale), flush=True)
+        runs = [r for r in runs if status[r.key] != "stale"]
+    elif stale:
         if args.stale == "stop":
             raise SystemExit(
                 "these runs were trained with other settings than their entries' now:\n  " +
@@ -325,6 +329,9 @@ def main(argv: list[str] | None = None) -> int:
     summary = report.summarize(entries, runs, scores, table_modes)
     checks = report.run_checks(CHECKS, summary, baselines)
     notes = _notes(roots, digests, runs, modes) + _machine_notes(scores)
+    if stale and args.eval_only:
+        notes.append("Not reported (trained with other settings than their entries' now): " +
+                     ", ".join(r.key for r in stale) + ".")
     command = "python benchmarks/reproduce.py" + (" " + shlex.join(argv) if argv else "")
     md, verdicts = report.render_markdown(
         command=command, modes=table_modes, entries=entries, runs=runs, summary=summary,
@@ -358,7 +365,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[curves] {path or 'no learning curves yet'}", flush=True)
         fig_mode = args.figure_mode or first
         models = _figure_models(runs, fig_mode)
-        if models and fig_mode in roots:
+        if fig_mode not in roots:
+            print(f"[figure] none: mode {fig_mode} is not in this study", flush=True)
+        elif not models:
+            print("[figure] none: no finished seed-0 run of " + ", ".join(FIGURE_ENTRIES),
+                  flush=True)
+        else:
             names = plots.most_shadowed(roots[fig_mode])
             path = plots.decomposition_figure(Path(args.figure), roots[fig_mode], names, models)
             print(f"[figure] {path} ({fig_mode}; scenes {', '.join(names)}; "

@@ -452,3 +452,24 @@ def test_learning_curves_read_the_runs_evaluations(tmp_path):
     with open(run / "log.jsonl", "a") as f:  # the file grows: read again
         f.write(json.dumps({"step": 750, "eval/balanced/whdr": 0.28}) + "\n")
     assert sorted(REPORT.read_curve(run)) == [250, 500, 750]
+
+
+def test_dry_run_lists_the_runs_and_a_stale_run_stops_the_driver(tmp_path, capsys):
+    out = tmp_path / "study"
+    data = tmp_path / "no-data-needed"
+    argv = ["--out", str(out), "--only", "usi3d,liet_no_aa", "--modes", "ideal,intensity",
+            "--dataset", f"ideal={data}", "--dataset", f"intensity={data}", "model.dim=8"]
+    assert REPRODUCE.main([*argv, "--dry-run"]) == 0
+    printed = capsys.readouterr().out
+    assert printed.count("[   new] usi3d/any/seed") == 3
+    assert "[   new] liet_no_aa/ideal/seed0" in printed and "liet_no_aa/intensity" not in printed
+    assert "[study] 4 runs" in printed and not out.exists()
+    run_dir = out / "runs" / "liet_no_aa" / "ideal" / "seed0"
+    run_dir.mkdir(parents=True)
+    (run_dir / "DONE").write_text(json.dumps({"steps": 1000, "iters": 1000,
+                                              "fingerprint": "0123456789ab"}))
+    assert REPRODUCE.main([*argv, "--dry-run"]) == 0
+    assert "[ stale] liet_no_aa/ideal/seed0" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match="--stale retrain"):
+        REPRODUCE.main(argv)
+    assert (run_dir / "DONE").is_file(), "nothing moved or trained"
