@@ -34,11 +34,12 @@ import dataclasses
 import difflib
 import functools
 import math
-import types
 import typing
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import Any, Literal, Union
+from typing import Any
+
+from liet._typecheck import ValueTypeError, fit_value, type_name
 
 from ._registry import DENSIFIERS, DISCRIMINATORS, ENCODERS, GENERATORS, MAPPINGS, Registry
 from ._value_range import INPUT_RANGES
@@ -80,57 +81,8 @@ def check_min(options: Any, key: str, minimum: int) -> None:
         raise config_error(ValueError, key, f"{key} must be >= {minimum}, got {value}")
 
 
-def _type_name(tp: Any) -> str:
-    origin = typing.get_origin(tp)
-    if origin is Literal:
-        return " | ".join(repr(a) for a in typing.get_args(tp))
-    if origin in (Union, types.UnionType):
-        return " | ".join(_type_name(a) for a in typing.get_args(tp))
-    if tp is type(None):
-        return "None"
-    return getattr(tp, "__name__", str(tp))
-
-
-def _check_value(value: Any, tp: Any) -> Any:
-    """``value`` if it fits the annotation ``tp`` (ints widen to float), else ``TypeError``."""
-    origin = typing.get_origin(tp)
-    if tp is Any:
-        return value
-    if origin in (Union, types.UnionType):
-        if value is None and type(None) in typing.get_args(tp):
-            return None
-        for arg in typing.get_args(tp):
-            if arg is not type(None):
-                try:
-                    return _check_value(value, arg)
-                except TypeError:
-                    pass
-    elif origin is Literal:
-        if value in typing.get_args(tp) and not isinstance(value, bool):
-            return value
-    elif origin in (tuple, list) or tp in (tuple, list):
-        if isinstance(value, (tuple, list)):
-            args = typing.get_args(tp)
-            inner = args[0] if args else Any
-            items = [_check_value(v, inner) for v in value]
-            return tuple(items) if (origin or tp) is tuple else items
-    elif tp is bool:
-        if isinstance(value, bool):
-            return value
-    elif tp is int:
-        if isinstance(value, int) and not isinstance(value, bool):
-            return value
-    elif tp is float:
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            return float(value)
-    elif isinstance(tp, type):
-        if isinstance(value, tp):
-            return value
-    raise TypeError(f"must be {_type_article(tp)}, got {value!r}")
-
-
 def _type_article(tp: Any) -> str:
-    name = _type_name(tp)
+    name = type_name(tp)
     return f"an {name}" if name in ("int",) else f"a {name}" if name.isidentifier() else name
 
 
@@ -196,9 +148,11 @@ class ModelConfig:
                 raise config_error(TypeError, key, f"unknown config key {key!r}{hint}; valid "
                                    f"keys: {', '.join(valid)}", model_name, valid)
             try:
-                overrides[key] = _check_value(value, hints[key])
-            except TypeError as e:
-                raise config_error(TypeError, key, f"config key {key!r} {e}", model_name) from None
+                overrides[key] = fit_value(value, hints[key])
+            except ValueTypeError:
+                raise config_error(TypeError, key, f"config key {key!r} must be "
+                                   f"{_type_article(hints[key])}, got {value!r}",
+                                   model_name) from None
         cfg = schema(**overrides)
         cfg.validate(model_name)
         return cfg
@@ -268,8 +222,8 @@ def _compose(parts: tuple[tuple[str, str, Any], ...]) -> type[ModelConfig]:
             if known is not None:
                 if known != tp:
                     raise config_error(TypeError, f.name, f"{registry.kind} {part!r} declares "
-                                       f"{f.name!r} as {_type_name(tp)}, but it is "
-                                       f"{_type_name(known)} in {owner.get(f.name, 'ModelConfig')}")
+                                       f"{f.name!r} as {type_name(tp)}, but it is "
+                                       f"{type_name(known)} in {owner.get(f.name, 'ModelConfig')}")
                 continue
             if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
                 raise config_error(TypeError, f.name, f"{registry.kind} {part!r}: option "

@@ -31,14 +31,14 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import os
-import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, Literal, TypeVar, Union
+from typing import Any, ClassVar, Literal, TypeVar
 
 import yaml
 
+from liet._typecheck import ValueTypeError, describe, fit_value
 from liet.models import input_requirements, model_config
 
 from .checkpoint import atomic_write_text
@@ -250,7 +250,7 @@ class ModelSection:
     def from_config(cls, value: Any, key: str) -> Any:
         """The checked config of ``value`` (a mapping of model keys); :class:`ConfigError`."""
         if not isinstance(value, dict):
-            raise ConfigError(f"{key}: expected a mapping (section), got {_describe(value)}")
+            raise ConfigError(f"{key}: expected a mapping (section), got {describe(value)}")
         try:
             return model_config(cls.model, value)
         except (TypeError, ValueError, KeyError) as e:
@@ -352,85 +352,25 @@ def _set_dotted(tree: dict[str, Any], key: str, value: Any) -> None:
 
 
 # --------------------------------------------------------------------------- typing
-def _type_name(tp: Any) -> str:
-    origin = typing.get_origin(tp)
-    if origin is Literal:
-        return " | ".join(repr(a) for a in typing.get_args(tp))
-    if origin in (Union, types.UnionType):
-        return " | ".join(_type_name(a) for a in typing.get_args(tp))
-    if tp is type(None):
-        return "null"
-    if origin is not None:
-        return getattr(origin, "__name__", str(tp))
-    return getattr(tp, "__name__", str(tp))
-
-
 def _convert(value: Any, tp: Any, key: str) -> Any:
-    """Check ``value`` against the annotation ``tp``; return it (ints widen to float)."""
-    origin = typing.get_origin(tp)
-    if tp is Any:
-        return value
+    """Check ``value`` against the annotation ``tp``; return it (ints widen to float).
+    Sections (the model section, dataclasses, mappings) are built here, values are checked
+    by :func:`liet._typecheck.fit_value`."""
     if isinstance(tp, type) and issubclass(tp, ModelSection):
         return tp.from_config(value, key)
-    if origin in (Union, types.UnionType):
-        args = typing.get_args(tp)
-        if value is None and type(None) in args:
-            return None
-        for arg in args:
-            if arg is type(None):
-                continue
-            try:
-                return _convert(value, arg, key)
-            except ConfigError:
-                pass
-        raise ConfigError(f"{key}: expected {_type_name(tp)}, got {_describe(value)}")
-    if origin is Literal:
-        if value in typing.get_args(tp) and not isinstance(value, bool):
-            return value
-        raise ConfigError(f"{key}: expected one of {_type_name(tp)}, got {_describe(value)}")
     if dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
-            raise ConfigError(f"{key}: expected a mapping (section), got {_describe(value)}")
+            raise ConfigError(f"{key}: expected a mapping (section), got {describe(value)}")
         return _build(tp, value, key)
-    if origin is dict or tp is dict:
+    if typing.get_origin(tp) is dict or tp is dict:
         if not isinstance(value, dict):
-            raise ConfigError(f"{key}: expected a mapping, got {_describe(value)}")
+            raise ConfigError(f"{key}: expected a mapping, got {describe(value)}")
         return dict(value)
-    if origin in (list, tuple) or tp in (list, tuple):
-        if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"{key}: expected a list, got {_describe(value)}")
-        args = typing.get_args(tp)
-        if origin is tuple and args and args[-1] is not Ellipsis:
-            if len(value) != len(args):
-                raise ConfigError(f"{key}: expected {len(args)} values, got {len(value)}")
-            return tuple(_convert(v, a, f"{key}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
-        inner = args[0] if args else Any
-        items = [_convert(v, inner, f"{key}[{i}]") for i, v in enumerate(value)]
-        return tuple(items) if origin is tuple else items
-    if tp is bool:
-        if isinstance(value, bool):
-            return value
-    elif tp is int:
-        if isinstance(value, int) and not isinstance(value, bool):
-            return value
-    elif tp is float:
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            return float(value)
-        if isinstance(value, str):  # YAML 1.1 reads "1e-4" (no dot) as a string
-            try:
-                return float(value)
-            except ValueError:
-                pass
-    elif tp is str:
-        if isinstance(value, str):
-            return value
-    else:  # pragma: no cover - an annotation this module does not know
-        raise ConfigError(f"{key}: unsupported config type {tp!r}")
-    raise ConfigError(f"{key}: expected {_type_name(tp)}, got {_describe(value)}")
-
-
-def _describe(value: Any) -> str:
-    return f"{type(value).__name__} {value!r}" if value is not None else "null"
+    try:
+        return fit_value(value, tp, float_strings=True)  # YAML 1.1 reads "1e-4" as a string
+    except ValueTypeError as e:
+        sep = "" if str(e).startswith("[") else ": "
+        raise ConfigError(f"{key}{sep}{e}") from None
 
 
 def _build(cls: type[T], data: dict[str, Any], prefix: str = "") -> T:
