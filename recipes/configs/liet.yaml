@@ -86,6 +86,7 @@ loss:                         # term weights by term name (0 removes a term) and
   aa_start: 0                 # iterations before L_AA is switched on (0: from the start, the paper)
   aa_ramp: 0                  # iterations of a linear ramp of L_AA's weight after aa_start (0: none)
   anchor_normalize: true      # the anchor compares instance-normalised maps (over the LiDAR points)
+  lidar_gamma: 1.0            # albedo ** lidar_gamma (linear light) where compared with the LiDAR / in L_AA (1: as stored, the paper)
   mask_lidar: true            # L-domain terms only on observed LiDAR pixels (docs/data.md); false: eq. 1 literally
   gan_mode: lsgan             # lsgan (the reference's) | nsgan (eq. 4's log-likelihood form)
   kld_mode: l1_log            # l1_log (eq. 6 as written) | kl (true KL divergence)

@@ -181,3 +181,19 @@ def test_data_lidar_selects_the_embedded_sensor_mode(monkeypatch, tmp_path):
     assert seen == list(LIDAR_MODES)  # a given root is used as it is
     with pytest.raises(ConfigError, match="data.lidar"):
         get_method("usi3d").load_config(overrides=["data.lidar=perfect"])
+
+
+def test_lidar_gamma_compares_in_linear_light():
+    """With lidar_gamma the anchor sees albedo ** gamma: an albedo that is the intensity's
+    gamma encoding (L ** (1 / 2.2)) is then a perfect match, not a bent one."""
+    b = batch()
+    lidar, mask = b["lidar"], b["mask"]
+    encoded = (lidar ** (1 / 2.2)).expand(-1, 3, -1, -1)
+    as_stored = LIETObjective(LIETLossConfig(**{**ALL_OFF, "anchor": 1.0}, vgg_pretrained=False))
+    linear = LIETObjective(LIETLossConfig(**{**ALL_OFF, "anchor": 1.0}, vgg_pretrained=False,
+                                          lidar_gamma=2.2))
+    bent = as_stored.anchor_loss(as_stored._linear(encoded), lidar, mask)
+    exact = linear.anchor_loss(linear._linear(encoded), lidar, mask)
+    assert exact < 1e-3 < bent
+    with pytest.raises(ValueError, match="lidar_gamma"):
+        LIETLossConfig(lidar_gamma=0).validate()

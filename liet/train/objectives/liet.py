@@ -45,6 +45,12 @@ the local forms of :class:`liet.losses.LocalAlbedoAlignmentLoss` on the log-rati
 points at most ``aa_radius`` pixels apart: ``ratio`` (match x_RL's local contrasts) and
 ``flat`` (flat where x_RL is flat, within ``aa_sigma`` in log; material edges left alone).
 
+``lidar_gamma`` (1 = the paper: as stored): albedos are raised to this power, i.e. decoded
+from the images' encoding to linear light, before the anchor and L_AA compare them with the
+LiDAR or with each other; a LiDAR measures *linear* reflectance, while images and albedos are
+stored gamma-encoded (2.2 for the embedded data and close to it for sRGB photos), so an
+affine alignment of stored values bends every ratio by that power.
+
 L_AA's schedule: ``aa_start`` (iterations with the term off) and ``aa_ramp`` (iterations of a
 linear ramp of its weight to ``aa`` afterwards); 0 and 0 (the paper) apply it fully from the
 first step, before the LiDAR path it aligns to has learned anything.
@@ -122,6 +128,7 @@ class LIETLossConfig:
     aa_start: int = 0
     aa_ramp: int = 0
     anchor_normalize: bool = True
+    lidar_gamma: float = 1.0
     mask_lidar: bool = True
     gan_mode: Literal["lsgan", "nsgan"] = "lsgan"
     kld_mode: Literal["l1_log", "kl"] = "l1_log"
@@ -135,6 +142,8 @@ class LIETLossConfig:
         if self.aa_radius < 1 or not self.aa_sigma > 0:
             raise ValueError(f"loss.aa_radius must be >= 1 and loss.aa_sigma > 0, got "
                              f"{self.aa_radius} and {self.aa_sigma}")
+        if not self.lidar_gamma > 0:
+            raise ValueError(f"loss.lidar_gamma must be > 0, got {self.lidar_gamma}")
         if self.aa_start < 0 or self.aa_ramp < 0:
             raise ValueError(f"loss.aa_start and loss.aa_ramp must be >= 0, got "
                              f"{self.aa_start} and {self.aa_ramp}")
@@ -309,13 +318,21 @@ class LIETObjective(Objective):
         if self.active("phy"):
             terms["phy"] = self.phy_loss(image01, albedo_I, to01(x_SI))
         if self.active("aa"):
-            terms["aa"] = self.aa_loss(albedo_I, to01(x_RL).detach(), mask)
+            terms["aa"] = self.aa_loss(self._linear(albedo_I), self._linear(to01(x_RL)).detach(),
+                                       mask)
         if self.active("smooth"):
             terms["smooth"] = self.smooth_loss(albedo_I, image01)
         if self.active("anchor"):
-            terms["anchor"] = self.anchor_loss(to01(x_RL), lidar01, mask)
+            terms["anchor"] = self.anchor_loss(self._linear(to01(x_RL)), lidar01, mask)
         self._last_lidar_path = (to01(x_RL).detach(), lidar01, mask)
         return terms
+
+    def _linear(self, albedo: Tensor) -> Tensor:
+        """An albedo in [0, 1] decoded to linear light (``albedo ** lidar_gamma``) for the
+        comparisons with the LiDAR, which measures linear reflectance; as is for gamma 1."""
+        if self.cfg.lidar_gamma == 1.0:
+            return albedo
+        return albedo.clamp_min(1e-6) ** self.cfg.lidar_gamma
 
     def step_diagnostics(self) -> dict[str, float]:
         """``rank_corr``: the rank correlation of gray x_RL with the LiDAR intensity on the
