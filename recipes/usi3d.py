@@ -22,9 +22,11 @@ if __name__ == "__main__":
     # root takes its place, so `liet` is this checkout's package, installed or not.
     if os.path.realpath(sys.path[0] or os.curdir) == os.path.dirname(os.path.realpath(__file__)):
         sys.path[0] = os.path.dirname(os.path.dirname(os.path.realpath(__file__)))
-    # Sleeping (not spinning) OpenMP threads: on a CPU shared with other work, spinning
-    # threads slow training down by an order of magnitude. Set before torch is imported.
-    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    # The OpenMP wait policy and thread count of this run's thread count, set before torch
+    # is imported (liet/threads.py: sleeping threads for one-thread runs beside others).
+    from liet.threads import configure_threads, threads_from_argv
+
+    configure_threads(threads_from_argv(sys.argv[1:]))
     from liet.train.recipe import main
 
     sys.exit(main("usi3d"))

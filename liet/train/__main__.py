@@ -6,8 +6,13 @@ same command for the three built-in ones.
 
 import sys
 
-from liet.train.methods import list_methods
-from liet.train.recipe import main
+from liet.threads import configure_threads, threads_from_argv
+
+if __name__ == "__main__":  # the run's OpenMP settings, before torch is imported
+    configure_threads(threads_from_argv(sys.argv[2:]))
+
+from liet.train.methods import list_methods  # noqa: E402
+from liet.train.recipe import main  # noqa: E402
 
 
 def _cli(argv: list[str]) -> int:

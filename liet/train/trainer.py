@@ -41,6 +41,7 @@ any moment and resumed logs the same losses as an uninterrupted run.
 from __future__ import annotations
 
 import contextlib
+import gc
 import math
 import os
 import random
@@ -96,10 +97,11 @@ from .distributed import (
 )
 from .logging import LOG_FILE, RunLogger, truncate_log
 from .methods import Method
+from .reuse import GeneratorReuse
 from .visuals import save_grid
 
-__all__ = ["GANTrainer", "NonFiniteLossError", "TrainingInterrupted", "resume_command",
-           "seed_everything"]
+__all__ = ["GANTrainer", "NonFiniteLossError", "TrainingInterrupted", "quiet_gc",
+           "resume_command", "seed_everything"]
 
 
 class NonFiniteLossError(FloatingPointError):
@@ -186,6 +188,31 @@ def _to_device(batch: dict[str, Any], device: torch.device, channels_last: bool)
                 v = v.contiguous(memory_format=torch.channels_last)
         out[k] = v
     return out
+
+
+@contextlib.contextmanager
+def quiet_gc(threshold: int = 20_000) -> Iterator[None]:
+    """Python's cyclic garbage collector, tuned for a training loop (restored on exit).
+
+    An iteration of the small presets allocates tens of thousands of short-lived Python
+    objects (tensors, autograd nodes, the objectives' dicts), which with the default
+    thresholds (700, 10, 10) start a collection every few hundred of them, and every
+    hundredth collection walks every object of the process -- the model, its parameters,
+    the imported modules. Here the objects alive when training starts are frozen
+    (``gc.freeze``: never walked again) and a young collection waits for ``threshold``
+    new objects. Nothing lives in reference cycles from one iteration to the next (the
+    autograd graph is freed by reference counting), so memory is the same; the time the
+    collector took is ~3 % of a quick-preset iteration (``benchmarks/RESULTS.md``).
+    """
+    old = gc.get_threshold()
+    gc.collect()
+    gc.freeze()
+    gc.set_threshold(threshold, old[1], old[2])
+    try:
+        yield
+    finally:
+        gc.set_threshold(*old)
+        gc.unfreeze()
 
 
 class GANTrainer:
@@ -294,6 +321,18 @@ class GANTrainer:
         self.g_params = [p for p in model.generator_parameters() if p.requires_grad]
         self.d_params = [p for p in model.discriminator_parameters() if p.requires_grad]
         self.build_optimizers(cfg.optim, env.device)
+        self.compile_networks()
+
+    def compile_networks(self) -> None:
+        """``cfg.compile``: ``torch.compile`` the model's networks (:mod:`liet.train.compile`);
+        the first iteration's time (the compilation) is then logged."""
+        self._compiled = None
+        if not getattr(self.cfg, "compile", False):
+            return
+        from .compile import compile_networks
+
+        log = self.logger.write if self.logger is not None else None
+        self._compiled = compile_networks(self.model, log=log)
 
     def build_optimizers(self, o: Any, device: torch.device) -> None:
         """Adam + StepLR for ``g_params`` and ``d_params`` from an :class:`OptimConfig`
@@ -450,34 +489,55 @@ class GANTrainer:
                 raise err
         return values
 
+    #: Reuse the D step's generator outputs in the G step (:mod:`liet.train.reuse`; exact:
+    #: the same losses, gradients and updates). A switch for benchmarks and tests.
+    reuse_generator_outputs: bool = True
+
+    def _step_reuse(self) -> GeneratorReuse | None:
+        if not self.reuse_generator_outputs:
+            return None
+        reuse = getattr(self, "_reuse", None)
+        if reuse is None or reuse.model is not self.model:
+            reuse = self._reuse = GeneratorReuse(self.model)
+        return reuse
+
     def train_step(self, batch: dict[str, Any]) -> dict[str, float]:
-        """One discriminator step and one generator step on ``batch``; returns the log values."""
+        """One discriminator step and one generator step on ``batch``; returns the log values.
+
+        The G step reuses the generator outputs the D step computed (same weights, same
+        inputs: :mod:`liet.train.reuse`), unless ``reuse_generator_outputs`` is off.
+        """
         model, obj = self.model, self.objective
         model.train()
-        # -- discriminator
-        for p in self.d_params:
-            p.requires_grad_(True)
-        self.opt_d.zero_grad(set_to_none=True)
-        with self._autocast():
-            d_total, d_logs = obj.discriminator_loss(model, batch)
-        values = self._checked("d", d_total, d_logs)
-        d_total.backward()
-        all_reduce_gradients(self.env, self.d_params)
-        self.opt_d.step()
-        # -- generator (discriminators frozen)
-        for p in self.d_params:
-            p.requires_grad_(False)
-        try:
-            self.opt_g.zero_grad(set_to_none=True)
-            with self._autocast():
-                g_total, g_logs = obj.generator_loss(model, batch)
-            values.update(self._checked("g", g_total, g_logs))
-            g_total.backward()
-            all_reduce_gradients(self.env, self.g_params)
-            self.opt_g.step()
-        finally:
+        reuse = self._step_reuse()
+        step = reuse.step() if reuse is not None else contextlib.nullcontext()
+        record = reuse.record if reuse is not None else contextlib.nullcontext
+        replay = reuse.replay if reuse is not None else contextlib.nullcontext
+        with step:
+            # -- discriminator
             for p in self.d_params:
                 p.requires_grad_(True)
+            self.opt_d.zero_grad(set_to_none=True)
+            with self._autocast(), record():
+                d_total, d_logs = obj.discriminator_loss(model, batch)
+            values = self._checked("d", d_total, d_logs)
+            d_total.backward()
+            all_reduce_gradients(self.env, self.d_params)
+            self.opt_d.step()
+            # -- generator (discriminators frozen)
+            for p in self.d_params:
+                p.requires_grad_(False)
+            try:
+                self.opt_g.zero_grad(set_to_none=True)
+                with self._autocast(), replay():
+                    g_total, g_logs = obj.generator_loss(model, batch)
+                values.update(self._checked("g", g_total, g_logs))
+                g_total.backward()
+                all_reduce_gradients(self.env, self.g_params)
+                self.opt_g.step()
+            finally:
+                for p in self.d_params:
+                    p.requires_grad_(True)
         values["lr/g"] = self.sched_g.get_last_lr()[0]
         values["lr/d"] = self.sched_d.get_last_lr()[0]
         self.sched_g.step()
@@ -505,7 +565,7 @@ class GANTrainer:
         """
         cfg, env = self.cfg, self.env
         assert self.logger is not None, "call setup() first"
-        with self._stop_on_signals():
+        with self._stop_on_signals(), quiet_gc():
             self._train_loop(cfg, env)
 
     def _train_loop(self, cfg: TrainConfig, env: DistEnv) -> None:
@@ -517,7 +577,11 @@ class GANTrainer:
             batch = _to_device(batch, env.device, cfg.channels_last)
             self._batch = batch
             self.objective.step = self.step  # term schedules (Objective.weight_factor)
+            t_step = time.perf_counter()
             values = self.train_step(batch)
+            if self.step == n0 and getattr(self, "_compiled", None) is not None:
+                self.logger.write(f"[{self.recipe}] compile: the first iteration took "
+                                  f"{time.perf_counter() - t_step:.1f} s (compilation included)")
             self.step += 1
             stop = self._out_of_time(t0)
             last = self.step == cfg.iters or stop

@@ -9,7 +9,8 @@ device: auto                  # auto (CUDA if available) | cpu | cuda | cuda:N; 
 precision: bf16               # fp32 | bf16 (torch.autocast of the forward passes; weights stay fp32); bf16 tracks fp32 here (benchmarks/RESULTS.md)
 channels_last: true           # channels-last memory format for weights and activations
 deterministic: false          # torch.use_deterministic_algorithms (bit-exact GPU reruns; slower)
-threads: 1                    # CPU threads for torch (0: torch's default); the small networks run 2x faster on 1 thread than on 2
+threads: 1                    # CPU threads for torch (0: torch's default); one thread: two such runs side by side fill the 2 cores (liet.threads: benchmarks/RESULTS.md)
+compile: false                # torch.compile the networks (liet/train/compile.py); off: here a cold compile takes ~15 min and the compiled step is slower (benchmarks/RESULTS.md)
 out_dir: runs                 # runs are written to <out_dir>/<recipe>-<timestamp>/
 run_dir: null                 # write the run exactly here instead (null: a new folder under out_dir)
 resume: null                  # null: new run | auto: newest run in out_dir (or run_dir) | a run dir or resume.pt
@@ -54,7 +55,7 @@ data:                         # training data
   crop: 128                   # side of the random square crops (a multiple of 2**model.n_downsample; >= 64 for 3-scale discriminators)
   flip: true                  # random horizontal flips
   batch_size: 1               # samples per iteration and process (paper: 1)
-  num_workers: 0              # DataLoader worker processes per training process
+  num_workers: 1              # DataLoader worker processes per training process; 1 prepares the next batch while the step runs (same batches; benchmarks/RESULTS.md)
 optim:                        # Adam for both sides (generator, discriminator); StepLR
   lr: 0.0001                  # learning rate of both Adam optimisers
   beta1: 0.5                  # Adam beta1
