@@ -166,7 +166,12 @@ def quick_loss_overrides(recipe: str) -> dict:
     preset has ``vgg: 0``), read with the project's YAML loader."""
     from liet.train.config import load_yaml
 
-    return dict(load_yaml(REPO / "recipes" / "configs" / f"{recipe}_quick.yaml").get("loss") or {})
+    try:
+        from liet.train.methods import get_method
+        path = get_method(recipe).preset_path("quick")
+    except ImportError:  # a benchmarked tree older than the method registry
+        path = REPO / "recipes" / "configs" / f"{recipe}_quick.yaml"
+    return dict(load_yaml(path).get("loss") or {})
 
 
 def _replace_known(cfg, overrides: dict):
@@ -414,8 +419,6 @@ def run_train(a: argparse.Namespace) -> dict:
 
 
 def run_infer(a: argparse.Namespace) -> dict:
-    import contextlib
-
     import torch
     from torch.utils.flop_counter import FlopCounterMode
 
@@ -431,10 +434,10 @@ def run_infer(a: argparse.Namespace) -> dict:
         model.to(memory_format=torch.channels_last)
     sync = torch.cuda.synchronize if dev.type == "cuda" else (lambda: None)
 
+    from liet.runtime import autocast as _autocast
+
     def autocast():
-        if a.dtype == "bf16":
-            return torch.autocast(device_type=dev.type, dtype=torch.bfloat16)
-        return contextlib.nullcontext()
+        return _autocast(dev, a.dtype)
 
     out = {}
     for h, w in INFER_SIZES:
@@ -687,9 +690,14 @@ def quick_preset_configs() -> list[dict]:
     sys.path.insert(0, str(HERE))
     import yaml
 
+    from liet.train.methods import get_method, list_methods
+
     out = []
-    for recipe in ("usi3d", "iid_li", "liet"):
-        cfg = yaml.safe_load((REPO / "recipes" / "configs" / f"{recipe}_quick.yaml").read_text())
+    for recipe in list_methods():
+        method = get_method(recipe)
+        if "quick" not in method.presets:
+            continue
+        cfg = yaml.safe_load(method.preset_path("quick").read_text())
         out.append({"recipe": recipe, "crop": int(cfg["data"]["crop"]),
                     "dtype": "bf16" if cfg.get("precision") == "bf16" else "fp32",
                     "channels_last": bool(cfg.get("channels_last")),
@@ -766,12 +774,19 @@ def compare_table(base: dict, new: dict) -> str:
     return "\n".join(rows)
 
 
-SWEEP = [  # (recipe, crop, dtype, channels_last)
-    ("usi3d", 128, "fp32", False), ("usi3d", 128, "bf16", True),
-    ("usi3d", 256, "fp32", False), ("usi3d", 256, "bf16", True),
-    ("iid_li", 128, "fp32", False), ("iid_li", 128, "bf16", True), ("iid_li", 256, "bf16", True),
-    ("liet", 128, "fp32", False), ("liet", 128, "bf16", True), ("liet", 256, "bf16", True),
-]
+def paper_sweep() -> list[tuple[str, int, str, bool]]:
+    """``--sweep paper``: (recipe, crop, dtype, channels_last) of every registered method at
+    crop 128 (fp32; bf16 + channels_last) and 256 (bf16 + channels_last), plus usi3d's fp32
+    crop 256, the size of the reference's published timings."""
+    from liet.train.methods import list_methods
+
+    rows = []
+    for recipe in list_methods():
+        rows += [(recipe, 128, "fp32", False), (recipe, 128, "bf16", True)]
+        if recipe == "usi3d":
+            rows.append((recipe, 256, "fp32", False))
+        rows.append((recipe, 256, "bf16", True))
+    return rows
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -848,7 +863,7 @@ def main(argv: list[str] | None = None) -> int:
             a.no_infer = True
     elif a.sweep == "paper":
         configs = [{"recipe": r, "crop": c, "dtype": d, "channels_last": cl}
-                   for r, c, d, cl in SWEEP]
+                   for r, c, d, cl in paper_sweep()]
     else:
         configs = [{}]
     before_src = str(Path(a.compare_src).resolve()) if a.compare_src else None

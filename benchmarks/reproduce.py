@@ -62,15 +62,26 @@ ANCHORED: list[str] = ["loss.anchor=100", "loss.aa_masked_statistics=true"]
 #: the quick presets' other settings stay, the VGG term included: off).
 PAPER_SIZE: list[str] = ["model.dim=64", "model.style_dim=32", "model.mlp_dim=256",
                          "model.n_layer=5", "model.dis_dim=64", "data.crop=256"]
-#: Methods that ignore the LiDAR (trained once per seed, shown for every mode).
-LIDAR_FREE_METHODS = frozenset({"usi3d"})
+
+
+def uses_lidar(method: str) -> bool:
+    """Whether the registered training ``method``'s model reads the LiDAR (a LiDAR domain,
+    or LiDAR densified into its image input). A method that does not is trained once per
+    seed and shown for every sensor mode."""
+    from liet.models import MODELS  # the table is built at import; torch comes with it
+    from liet.train.methods import get_method
+
+    arch = MODELS.options(get_method(method).model).arch
+    return "L" in arch.domains or bool(arch.densifier)
+
+
 HEADLINE_SEEDS = 3
 
 
 def _entry(name: str, method: str, overrides: list[str] | tuple[str, ...] = (),
            group: str = "table1", **kw) -> Entry:
     return Entry(name, method, tuple(merge_overrides(overrides).values()), group,
-                 lidar_free=method in LIDAR_FREE_METHODS, **kw)
+                 lidar_free=not uses_lidar(method), **kw)
 
 
 def _anchored(name: str, extra: list[str], group: str = "anchored_ablations") -> Entry:

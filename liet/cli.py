@@ -43,6 +43,8 @@ import importlib.util  # noqa: E402
 from collections.abc import Iterable  # noqa: E402
 from pathlib import Path  # noqa: E402
 
+from liet import __version__  # noqa: E402
+
 __all__ = [
     "DEFAULT_THREADS",
     "PLUGIN_GROUP",
@@ -203,8 +205,6 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="liet", description="Unsupervised intrinsic image decomposition model zoo."
     )
-    from liet import __version__
-
     parser.add_argument("--version", action="version", version=f"liet {__version__}")
     parser.add_argument(
         "--plugin", action="append", default=[], metavar="MODULE", dest="top_plugins",

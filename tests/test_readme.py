@@ -24,6 +24,7 @@ import torch
 import liet
 from liet.cli import main
 from liet.data.io import write_image
+from liet.data.synthetic.generate import default_dataset_root
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 TINY = dict(dim=8, style_dim=4, mlp_dim=16, n_layer=3)
@@ -144,8 +145,11 @@ def test_commands_and_evaluation_snippet(tmp_path, monkeypatch):
     (ev,) = cmds["eval"]
     pattern = "runs/liet-*/checkpoints/model.safetensors"
     expanded = " ".join(sorted(glob.glob(pattern)))  # as the shell expands it
-    rc, out, err = _run(_sub(ev, [(pattern, expanded),
-                                  ("~/.cache/liet/synthetic-v1", "data/synth")]))
+    for var in ("LIET_SYNTHETIC_DIR", "LIET_DATA_DIR"):
+        monkeypatch.delenv(var, raising=False)
+    cache = f"~/.cache/liet/{default_dataset_root().name}"  # where the recipes put it
+    assert cache in ev and README.read_text().count(cache) >= 2  # eval, cd
+    rc, out, err = _run(_sub(ev, [(pattern, expanded), (cache, "data/synth")]))
     assert rc == 0, err
     table = out.splitlines()
     assert table[0].split()[:3] == ["model", "balanced/f_score", "balanced/whdr"]

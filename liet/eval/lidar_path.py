@@ -43,6 +43,9 @@ from scipy.ndimage import distance_transform_edt
 from scipy.stats import spearmanr
 from torch import Tensor, nn
 
+from liet.data.paired import PairedDataset
+from liet.eval.evaluate import evaluate_model
+from liet.losses import AlbedoAlignmentLoss
 from liet.models.base import DecompositionModel
 
 __all__ = [
@@ -136,7 +139,6 @@ def rank_correlation(a: Tensor, b: Tensor, mask: Tensor) -> float:
 
 
 def _items(root: Path, split: str | None):
-    from liet.data.paired import PairedDataset
 
     data = PairedDataset(root, split, ground_truth=False)
     for i in range(len(data)):
@@ -145,7 +147,6 @@ def _items(root: Path, split: str | None):
 
 @functools.lru_cache(maxsize=8)
 def _fill_figures_cached(root: str, split: str | None, stamp: float) -> tuple[tuple[str, Any], ...]:
-    from liet.eval.evaluate import evaluate_model
 
     r = evaluate_model(LidarFillAlbedo(), root, split)
     return tuple(r.items())
@@ -188,8 +189,6 @@ def lidar_path_diagnostics(
     Returns:
         name -> value (floats, plus the counts of the evaluations).
     """
-    from liet.eval.evaluate import evaluate_model
-    from liet.losses import AlbedoAlignmentLoss
 
     if not has_lidar_path(model):
         raise ValueError(f"{type(model).__name__} has no LiDAR-encoder path: no diagnostics")

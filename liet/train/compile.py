@@ -27,6 +27,8 @@ from typing import Any
 
 from torch import nn
 
+from .reuse import generator_parts
+
 __all__ = ["CompiledNetworks", "compile_networks", "compiler_missing"]
 
 
@@ -47,8 +49,6 @@ def compiler_missing() -> str | None:
 
 
 def _networks(model: nn.Module) -> dict[str, nn.Module]:
-    from .reuse import generator_parts
-
     nets = dict(generator_parts(model))
     for d, m in getattr(model, "discriminators", {}).items():
         nets[f"D_{d}"] = m

@@ -81,6 +81,7 @@ from .checkpoint import (
     save_model_atomic,
     save_resume_state,
 )
+from .compile import compile_networks
 from .config import ConfigError, TrainConfig, config_to_dict, dump_config, model_overrides
 from .data import build_train_loader, derive_seed, resolve_data_roots
 from .distributed import (
@@ -329,8 +330,6 @@ class GANTrainer:
         self._compiled = None
         if not getattr(self.cfg, "compile", False):
             return
-        from .compile import compile_networks
-
         log = self.logger.write if self.logger is not None else None
         self._compiled = compile_networks(self.model, log=log)
 

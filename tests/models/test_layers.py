@@ -1,4 +1,4 @@
-"""The building blocks compute what REFERENCE.md sec. 1 says, checked by hand."""
+"""The building blocks compute what docs/reference.md sec. 1 says, checked by hand."""
 
 import pytest
 import torch

@@ -41,7 +41,7 @@ def test_every_entry_is_a_valid_effective_change_of_its_quick_preset(name):
     base = REPRODUCE.STUDY[entry.base]
     assert base.method == entry.method
     assert variant != _config(base.method, base.overrides), f"{name}: changes nothing"
-    assert entry.lidar_free == (entry.method in REPRODUCE.LIDAR_FREE_METHODS)
+    assert entry.lidar_free == (not REPRODUCE.uses_lidar(entry.method))
 
 
 def test_the_anchored_settings_are_one_list_shared_by_every_anchored_entry():

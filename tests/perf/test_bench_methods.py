@@ -1,0 +1,39 @@
+"""benchmarks/bench.py reads the methods from the one method registry (no list of its own)."""
+
+import importlib
+
+import pytest
+
+from liet.train.methods import METHODS, Method, get_method, list_methods, register_method
+
+BENCH = importlib.import_module("benchmarks.bench")
+
+
+def test_the_quick_sweep_has_every_method_with_its_preset_settings():
+    configs = BENCH.quick_preset_configs()
+    assert [c["recipe"] for c in configs] == list_methods()
+    for c in configs:
+        assert c["crop"] == 128 and c["dtype"] == "bf16" and c["channels_last"]
+        assert c["threads"] == 1 and c["preset_loss"]
+
+
+def test_the_paper_sweep_has_every_method_and_the_reference_sizes():
+    rows = BENCH.paper_sweep()
+    assert {r for r, *_ in rows} == set(list_methods())
+    assert ("usi3d", 256, "fp32", False) in rows  # the reference's published timings
+    for method in list_methods():
+        assert (method, 128, "fp32", False) in rows and (method, 256, "bf16", True) in rows
+
+
+@pytest.fixture
+def another_method():
+    base = get_method("usi3d")  # its model, objective and presets under a new name
+    yield register_method(Method(name="_another", model=base.model, loss=base.loss,
+                                 objective=base.objective, description="usi3d again",
+                                 presets=dict(base.presets)))
+    METHODS._builders.pop("_another")
+
+
+def test_a_new_method_joins_both_sweeps(another_method):
+    assert "_another" in [c["recipe"] for c in BENCH.quick_preset_configs()]
+    assert ("_another", 128, "bf16", True) in BENCH.paper_sweep()
