@@ -250,10 +250,16 @@ def test_resume_auto_continues_the_newest_run(tiny_data, tmp_path):
 
 def test_demo(tiny_data, tmp_path, capsys):
     run_dir = tmp_path / "run"
-    over = tiny_overrides(tiny_data, run_dir, 1, **EXTRA["liet"])
+    over = tiny_overrides(tiny_data, run_dir, 1, **{**EXTRA["liet"], "progress": True})
     assert main("liet", [*over, "--demo"]) == 0
-    out = capsys.readouterr().out
+    captured = capsys.readouterr()
+    out = captured.out
     assert "liet" in out and "retinex" in out and "baseline_s" in out and "whdr" in out
+    # progress bars on stderr: training, the final evaluation, the decompositions
+    n_test = len(PairedDataset(tiny_data, "test").names)
+    for bar in ("run:", "eval liet:", "eval retinex:", "decompose:"):
+        assert f"{bar} 100%" in captured.err, (bar, captured.err[-2000:])
+    assert f"decompose: 100%|██████████| {n_test}/{n_test}" in captured.err
     names = PairedDataset(tiny_data, "test").names
     for n in names:
         for part in ("input", "albedo", "shade"):
