@@ -175,8 +175,16 @@ def test_errors_print_no_traceback(tmp_path, monkeypatch):
         assert not out.exists()
 
 
+@pytest.fixture
+def terminal_sigint():
+    """SIGINT handled as in a terminal (a background job starts with it ignored)."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
 def test_sigint_saves_the_step_and_prints_the_resume_command(tiny_data, tmp_path, monkeypatch,
-                                                             capsys):
+                                                             capsys, terminal_sigint):
     from liet.train.trainer import GANTrainer
 
     run_dir = tmp_path / "run"
