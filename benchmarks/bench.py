@@ -434,10 +434,7 @@ def run_infer(a: argparse.Namespace) -> dict:
         model.to(memory_format=torch.channels_last)
     sync = torch.cuda.synchronize if dev.type == "cuda" else (lambda: None)
 
-    from liet.runtime import autocast as _autocast
-
-    def autocast():
-        return _autocast(dev, a.dtype)
+    from liet.runtime import autocast
 
     out = {}
     for h, w in INFER_SIZES:
@@ -451,7 +448,7 @@ def run_infer(a: argparse.Namespace) -> dict:
             image = image.contiguous(memory_format=torch.channels_last)
 
         def run(image=image, lidar=lidar, mask=mask):
-            with autocast():
+            with autocast(dev, a.dtype):
                 return model.decompose(image, lidar, mask)
 
         with FlopCounterMode(display=False) as fc:
@@ -502,18 +499,10 @@ def _worker_cmd(a: argparse.Namespace, kind: str) -> list[str]:
            "--iters", str(a.iters), "--warmup", str(a.warmup), "--infer-iters",
            str(a.infer_iters), "--threads", str(a.threads),
            "--batch-size", str(a.batch_size)]
-    if a.channels_last:
-        cmd.append("--channels-last")
-    if a.flops_detail:
-        cmd.append("--flops-detail")
-    if a.unfused_adam:
-        cmd.append("--unfused-adam")
-    if a.no_reuse:
-        cmd.append("--no-reuse")
-    if a.compile:
-        cmd.append("--compile")
-    if a.preset_loss:
-        cmd.append("--preset-loss")
+    for flag in ("channels_last", "flops_detail", "unfused_adam", "no_reuse", "compile",
+                 "preset_loss"):
+        if getattr(a, flag):
+            cmd.append("--" + flag.replace("_", "-"))
     if a.model:
         cmd += ["--model", a.model]
     return cmd

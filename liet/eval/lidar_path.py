@@ -139,7 +139,6 @@ def rank_correlation(a: Tensor, b: Tensor, mask: Tensor) -> float:
 
 
 def _items(root: Path, split: str | None):
-
     data = PairedDataset(root, split, ground_truth=False)
     for i in range(len(data)):
         yield data[i]
@@ -147,7 +146,6 @@ def _items(root: Path, split: str | None):
 
 @functools.lru_cache(maxsize=8)
 def _fill_figures_cached(root: str, split: str | None, stamp: float) -> tuple[tuple[str, Any], ...]:
-
     r = evaluate_model(LidarFillAlbedo(), root, split)
     return tuple(r.items())
 
@@ -189,7 +187,6 @@ def lidar_path_diagnostics(
     Returns:
         name -> value (floats, plus the counts of the evaluations).
     """
-
     if not has_lidar_path(model):
         raise ValueError(f"{type(model).__name__} has no LiDAR-encoder path: no diagnostics")
     aa_loss = aa_loss or AlbedoAlignmentLoss(masked_statistics=True)
