@@ -112,6 +112,11 @@ ENTRIES: list[Entry] = [
     _anchored("liet_anchored_no_gray", ["loss.grayscale=false"]),
     _anchored("liet_anchored_no_ilc", ["loss.ilc=false"]),
     _anchored("liet_anchored_smooth", ["loss.smooth=1"]),
+    # anchored LIET with another L_AA form, a schedule for L_AA, or a stronger anchor
+    _anchored("liet_anchored_aa_ratio", ["loss.aa_mode=ratio"]),
+    _anchored("liet_anchored_aa_flat", ["loss.aa_mode=flat"]),
+    _anchored("liet_anchored_aa_schedule", ["loss.aa_start=250", "loss.aa_ramp=250"]),
+    _anchored("liet_anchored_anchor300", ["loss.anchor=300"]),
     *(_entry(f"liet_anchored_without_{item.split('=', 1)[0].split('.')[-1]}", "liet",
              [o for o in ANCHORED if o != item], "anchored_ablations", base="liet_anchored")
       for item in ANCHORED),
