@@ -49,13 +49,22 @@ def test_the_anchored_settings_are_one_list_shared_by_every_anchored_entry():
     assert {"loss.anchor=100", "loss.aa_masked_statistics=true"} <= anchored
     names = [n for n in REPRODUCE.STUDY if n.startswith("liet_anchored")]
     assert len(names) >= 8
+    key = lambda item: item.split("=", 1)[0]  # noqa: E731
     for name in names:
         overrides = set(REPRODUCE.STUDY[name].overrides)
-        missing = anchored - overrides
+        missing = {key(o) for o in anchored} - {key(o) for o in overrides}
+        changed = {key(o) for o in anchored - overrides} - missing
         if "_without_" in name:
             assert len(missing) == 1, name  # anchored LIET without exactly one setting
         else:
             assert not missing, name
+        # only an entry named for it changes an anchored setting's value
+        assert changed == ({"loss.anchor"} if name == "liet_anchored_anchor300" else set()), name
+    cfg = _config("liet", REPRODUCE.STUDY["liet_anchored_anchor300"].overrides)
+    assert cfg["loss"]["anchor"] == 300 and cfg["loss"]["aa_masked_statistics"] is True
+    cfg = _config("liet", REPRODUCE.STUDY["liet_anchored_aa_schedule"].overrides)
+    assert (cfg["loss"]["aa_start"], cfg["loss"]["aa_ramp"], cfg["loss"]["anchor"]) == (250, 250, 100)
+    assert _config("liet", REPRODUCE.STUDY["liet_anchored_aa_ratio"].overrides)["loss"]["aa_mode"] == "ratio"
     cfg = _config("liet", REPRODUCE.STUDY["liet_anchored_no_aa"].overrides)
     assert cfg["loss"]["aa"] == 0 and cfg["loss"]["anchor"] == 100
     assert cfg["loss"]["aa_masked_statistics"] is True
