@@ -165,3 +165,21 @@ def test_liet_eval_reports_the_lidar_path_of_a_liet_checkpoint(data, tmp_path, c
     assert len(seen) == 1  # once, for the LIET row only
     for warning in ["TEST WARNING", *seen[0]]:
         assert f"warning: {warning}" in err
+
+
+def test_rank_ceiling_of_the_ideal_sensor(tmp_path, capsys):
+    """benchmarks/rank_ceiling.py: with the ideal sensor the unblurred true albedo orders the
+    points like the intensity (~1), and blurring it loses rank correlation."""
+    from benchmarks.rank_ceiling import main, rank_ceiling
+    from liet.data import ensure_synthetic_dataset
+
+    root = ensure_synthetic_dataset(tmp_path / "ideal", n_train=1, n_test=2, n_domain=1,
+                                    height=64, width=80, progress=False, lidar="ideal")
+    figures = rank_ceiling(root, (0, 2, 6))
+    assert figures[0][0] > 0.95 and figures[0][1] > 0.9
+    assert figures[0][0] > figures[2][0] > figures[6][0]
+    assert main([str(root), "--sigmas", "0,2"]) == 0
+    out = capsys.readouterr().out
+    assert f"| 0 px | {figures[0][0]:.3f} |" in out and "| 2 px |" in out
+    with pytest.raises(ValueError, match="sigmas must be >= 0"):
+        rank_ceiling(root, (-1,))
