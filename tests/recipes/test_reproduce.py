@@ -49,7 +49,9 @@ def test_the_anchored_settings_are_one_list_shared_by_every_anchored_entry():
     assert {"loss.anchor=100", "loss.aa_masked_statistics=true"} <= anchored
     names = [n for n in REPRODUCE.STUDY if n.startswith("liet_anchored")]
     assert len(names) >= 8
-    key = lambda item: item.split("=", 1)[0]  # noqa: E731
+    def key(item: str) -> str:
+        return item.split("=", 1)[0]
+
     for name in names:
         overrides = set(REPRODUCE.STUDY[name].overrides)
         missing = {key(o) for o in anchored} - {key(o) for o in overrides}
