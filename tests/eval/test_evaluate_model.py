@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 
 import cv2
 import numpy as np
@@ -204,3 +205,50 @@ def test_cli(dataset, tmp_path, capsys):
     assert row.startswith("retinex")
     assert main(["eval", "--model", "no_such_model", "--data", str(dataset)]) == 2
     assert "no_such_model" in capsys.readouterr().err
+
+
+def test_leakage_by_image_finds_the_image_that_decides_the_pool(dataset, capsys):
+    """benchmarks/leakage_by_image.py: the images' terms sum to the evaluator's pooled
+    leakage, and an albedo crushed to black outside the shadow in one image (a vanishing
+    denominator) is the image it names first."""
+    from benchmarks.leakage_by_image import leakage_by_image, pooled, report
+
+    shadows = {n: cv2.imread(str(dataset / "shadow" / f"{n}.png"), cv2.IMREAD_GRAYSCALE) > 0
+               for n in NAMES}
+
+    class BlackWhereLit(DecompositionModel):
+        """The input as albedo, except image s1's lit pixels, set to black."""
+
+        def _decompose(self, image, lidar, mask):
+            name = self.queue.pop(0)
+            albedo = image.clone()
+            if name == "s1":
+                albedo[..., ~torch.from_numpy(shadows[name])] = 0.0
+            return albedo, torch.ones_like(image)
+
+    model = BlackWhereLit()
+    model.queue = ["s1", "s2"]
+    total, images = leakage_by_image(model, dataset)
+    assert [i.name for i in images] == ["s1", "s2"]  # largest numerator first
+    assert total == pytest.approx(pooled(images), rel=1e-12)
+    assert images[0].ratio > 1e6 and images[0].dark_share > 0.3  # 0 / 0 floored at 1e-10
+    assert images[1].ratio == pytest.approx(0.35 / 0.95, abs=0.02)  # the image's darkness
+    assert pooled(images[1:]) == pytest.approx(images[1].ratio)
+    text = report(total, images, top=1)
+    assert "without the image contributing most (s1)" in text and "| s2 |" not in text
+
+
+def test_leakage_by_image_cli(dataset, tmp_path, capsys):
+    """The script scores a checkpoint file; a split without dense ground truth is an error."""
+    from benchmarks.leakage_by_image import main
+
+    path = tmp_path / "baseline_r.safetensors"
+    liet.save_model(liet.create_model("baseline_r"), path)
+    assert main([str(path), str(dataset), "--top", "2"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("pooled shadow leakage: 0.3") and "| s1 |" in out and "| s2 |" in out
+    bare = tmp_path / "bare"
+    for sub in ("image", "judgments", "splits"):
+        shutil.copytree(dataset / sub, bare / sub)
+    assert main([str(path), str(bare)]) == 1
+    assert "no image of split 'test' has albedo/ and shadow/ ground truth" in capsys.readouterr().err
