@@ -6,6 +6,13 @@ STAMP := $(VENV)/.installed
 
 .PHONY: test demo install reproduce bench lint clean
 
+# A caching malloc where the system has one (Debian/Ubuntu: apt install libtcmalloc-minimal4):
+# 11 % less CPU per quick-preset iteration than glibc's (benchmarks/RESULTS.md). The runs
+# below preload it; without it they use glibc's, with the same results.
+MALLOC ?= $(firstword $(wildcard /usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4 \
+	/usr/lib/aarch64-linux-gnu/libtcmalloc_minimal.so.4 /usr/lib64/libtcmalloc_minimal.so.4))
+RUN := $(if $(MALLOC),LD_PRELOAD=$(MALLOC) )$(PY)
+
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
@@ -19,11 +26,11 @@ test: $(STAMP)
 	HF_HUB_OFFLINE=1 $(PY) -m pytest -q --doctest-modules liet
 
 demo: $(STAMP)
-	$(PY) recipes/liet.py --config recipes/configs/liet_quick.yaml --demo
+	$(RUN) recipes/liet.py --config recipes/configs/liet_quick.yaml --demo
 
 # The study (benchmarks/reproduce.py): e.g. make reproduce REPRODUCE_ARGS="--dry-run"
 reproduce: $(STAMP)
-	$(PY) benchmarks/reproduce.py $(REPRODUCE_ARGS)
+	$(RUN) benchmarks/reproduce.py $(REPRODUCE_ARGS)
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench.py
