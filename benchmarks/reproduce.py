@@ -56,8 +56,11 @@ from benchmarks._study_runs import ANY_MODE, Entry, merge_overrides  # noqa: E40
 
 # =========================================================================== the table
 #: LIET's LiDAR-path settings (docs/lidar_path.md): the one place to set them. Every
-#: ``liet_anchored*`` entry starts from these.
+#: ``liet_anchored*`` entry starts from these (the quick preset's values, given explicitly so
+#: that an entry does not change with the preset).
 ANCHORED: list[str] = ["loss.anchor=100", "loss.aa_masked_statistics=true"]
+#: The same keys as eq. 9 writes them: every entry of "LIET as in the paper" starts from these.
+PAPER_LIDAR_PATH: list[str] = ["loss.anchor=0", "loss.aa_masked_statistics=false"]
 #: The paper's network and crop sizes (for a GPU: group ``paper_size``, not run by default;
 #: the quick presets' other settings stay, the VGG term included: off).
 PAPER_SIZE: list[str] = ["model.dim=64", "model.style_dim=32", "model.mlp_dim=256",
@@ -88,24 +91,34 @@ def _anchored(name: str, extra: list[str], group: str = "anchored_ablations") ->
     return _entry(name, "liet", [*ANCHORED, *extra], group, base="liet_anchored")
 
 
+def _paper_liet(name: str, extra: list[str], group: str, **kw) -> Entry:
+    return _entry(name, "liet", [*PAPER_LIDAR_PATH, *extra], group, **kw)
+
+
+def _without(setting: str) -> list[str]:
+    """The anchored settings with ``setting``'s key set back to the paper's value."""
+    return list(merge_overrides([*ANCHORED, *(p for p in PAPER_LIDAR_PATH
+                                             if p.split("=")[0] == setting.split("=")[0])]).values())
+
+
 ENTRIES: list[Entry] = [
     # Table 1: the learned models (paper settings) and LIET with its LiDAR path anchored
     _entry("usi3d", "usi3d", headline=True, seeds=HEADLINE_SEEDS),  # USI3D** (with smoothness)
     _entry("iid_li", "iid_li", headline=True, seeds=HEADLINE_SEEDS),  # IID-LI** (with smoothness)
-    _entry("liet", "liet", headline=True, seeds=HEADLINE_SEEDS),  # LIET** (no smoothness)
+    _paper_liet("liet", [], "table1", headline=True, seeds=HEADLINE_SEEDS),  # LIET** (no smoothness)
     _entry("liet_anchored", "liet", ANCHORED, headline=True, seeds=HEADLINE_SEEDS, base="liet"),
     # IID-LI's intensity-consistency term, raw and instance-normalised
     _entry("iid_li_ic_norm", "iid_li", ["loss.ic_normalize=true"], "iid_li_ic", base="iid_li"),
     _entry("iid_li_no_ic", "iid_li", ["loss.ic=0"], "iid_li_ic", base="iid_li"),
     # Table 3: smoothness
-    _entry("liet_smooth", "liet", ["loss.smooth=1"], "table3", base="liet"),
+    _paper_liet("liet_smooth", ["loss.smooth=1"], "table3", base="liet"),
     _entry("usi3d_no_smooth", "usi3d", ["loss.smooth=0"], "table3", base="usi3d"),
     _entry("iid_li_no_smooth", "iid_li", ["loss.smooth=0"], "table3", base="iid_li"),
     # Table 4: LIET's parts
-    _entry("liet_no_aa", "liet", ["loss.aa=0"], "table4", base="liet"),
-    _entry("liet_no_in", "liet", ["loss.instance_norm=false"], "table4", base="liet"),
-    _entry("liet_no_gray", "liet", ["loss.grayscale=false"], "table4", base="liet"),
-    _entry("liet_no_ilc", "liet", ["loss.ilc=false"], "table4", base="liet"),
+    _paper_liet("liet_no_aa", ["loss.aa=0"], "table4", base="liet"),
+    _paper_liet("liet_no_in", ["loss.instance_norm=false"], "table4", base="liet"),
+    _paper_liet("liet_no_gray", ["loss.grayscale=false"], "table4", base="liet"),
+    _paper_liet("liet_no_ilc", ["loss.ilc=false"], "table4", base="liet"),
     # Table 4 on anchored LIET, and anchored LIET without each of its settings
     _anchored("liet_anchored_no_aa", ["loss.aa=0"]),
     _anchored("liet_anchored_no_in", ["loss.instance_norm=false"]),
@@ -118,12 +131,12 @@ ENTRIES: list[Entry] = [
     _anchored("liet_anchored_aa_schedule", ["loss.aa_start=250", "loss.aa_ramp=250"]),
     _anchored("liet_anchored_anchor300", ["loss.anchor=300"]),
     *(_entry(f"liet_anchored_without_{item.split('=', 1)[0].split('.')[-1]}", "liet",
-             [o for o in ANCHORED if o != item], "anchored_ablations", base="liet_anchored")
+             _without(item), "anchored_ablations", base="liet_anchored")
       for item in ANCHORED),
     # the headline entries at the paper's sizes (a GPU's rows; --groups paper_size)
     _entry("usi3d_paper_size", "usi3d", PAPER_SIZE, "paper_size", seeds=1, base="usi3d"),
     _entry("iid_li_paper_size", "iid_li", PAPER_SIZE, "paper_size", seeds=1, base="iid_li"),
-    _entry("liet_paper_size", "liet", PAPER_SIZE, "paper_size", seeds=1, base="liet"),
+    _paper_liet("liet_paper_size", PAPER_SIZE, "paper_size", seeds=1, base="liet"),
     _entry("liet_anchored_paper_size", "liet", [*ANCHORED, *PAPER_SIZE], "paper_size", seeds=1,
            base="liet_anchored"),
 ]

@@ -1,7 +1,10 @@
 # Launch: python recipes/liet.py --config recipes/configs/liet_quick.yaml
 # Demo (make demo): python recipes/liet.py --config recipes/configs/liet_quick.yaml --demo
 # CPU-sized preset of liet.yaml: small networks, 128 x 128 crops, bf16 on one thread, 500 iterations (at most 7
-# minutes) on the embedded synthetic dataset; every other key as in the paper's preset.
+# minutes) on the embedded synthetic dataset; every other key as in the paper's preset except two LiDAR-path
+# settings chosen from measurements (loss.anchor=100, loss.aa_masked_statistics=true; docs/lidar_path.md):
+# eq. 9 as written inverts the LiDAR-path albedo (white paint black). The paper's objective exactly:
+# loss.anchor=0 loss.aa_masked_statistics=false (recipes/configs/liet.yaml keeps it).
 # The VGG term is off (loss.vgg=0): no pretrained VGG-19 can be downloaded here; give
 # loss.vgg=1 loss.vgg_pretrained=true loss.vgg_weights=<file> to turn it on.
 
@@ -77,11 +80,11 @@ loss:                         # term weights by term name (0 removes a term) and
   phy: 10.0                   # lambda_phy, eq. 7: |x_I - x_RI * x_SI|
   aa: 100.0                   # lambda_AA, eq. 8: albedo alignment of x_RI to stop-grad x_RL (0: Table 4 w/o L_AA)
   smooth: 0.0                 # albedo smoothness (Table 3 '**' variant: 1; the paper's LIET: 0)
-  anchor: 0.0                 # LiDAR-path anchor: gray(x_RL) vs the intensity on the points (0: the paper, eqs. 1-9)
+  anchor: 100.0               # LiDAR-path anchor: gray(x_RL) vs the intensity on the points (0: the paper, eqs. 1-9; 100 keeps x_RL's polarity, docs/lidar_path.md)
   ilc: true                   # image-LiDAR conversion paths x_LI, x_IL and their terms (false: Table 4 w/o ILC)
   instance_norm: true         # instance normalisation in L_AA (false: Table 4 w/o IN)
   grayscale: true             # gray scale in L_AA (false: Table 4 w/o gray scale)
-  aa_masked_statistics: false # L_AA statistics over LiDAR pixels only (false: over the masked map, eq. 8)
+  aa_masked_statistics: true  # L_AA statistics over LiDAR pixels only (false: over the masked map, eq. 8 as written; true: measured better, docs/lidar_path.md)
   aa_mode: eq8                # L_AA's form: eq8 (the paper) | ratio | flat (log-ratios of nearby points only)
   aa_radius: 3                # ratio / flat: largest pixel offset of a point pair
   aa_sigma: 0.1               # flat: log-contrast below which x_RL counts as flat

@@ -36,7 +36,8 @@ def test_every_entry_is_a_valid_effective_change_of_its_quick_preset(name):
     entry = REPRODUCE.STUDY[name]
     variant = _config(entry.method, entry.overrides)  # ConfigError if a key is wrong
     if entry.base is None:
-        assert not entry.overrides and name == entry.method
+        assert name == entry.method  # a method as its preset sets it (LIET: as the paper sets it)
+        assert entry.overrides == (tuple(REPRODUCE.PAPER_LIDAR_PATH) if name == "liet" else ())
         return
     base = REPRODUCE.STUDY[entry.base]
     assert base.method == entry.method
@@ -52,16 +53,17 @@ def test_the_anchored_settings_are_one_list_shared_by_every_anchored_entry():
     def key(item: str) -> str:
         return item.split("=", 1)[0]
 
+    paper = dict(item.split("=", 1) for item in REPRODUCE.PAPER_LIDAR_PATH)
     for name in names:
         overrides = set(REPRODUCE.STUDY[name].overrides)
-        missing = {key(o) for o in anchored} - {key(o) for o in overrides}
-        changed = {key(o) for o in anchored - overrides} - missing
-        if "_without_" in name:
-            assert len(missing) == 1, name  # anchored LIET without exactly one setting
-        else:
-            assert not missing, name
-        # only an entry named for it changes an anchored setting's value
-        assert changed == ({"loss.anchor"} if name == "liet_anchored_anchor300" else set()), name
+        # every anchored entry names both settings, so that it does not follow the preset
+        assert {key(o) for o in anchored} <= {key(o) for o in overrides}, name
+        changed = {o for o in overrides - anchored if key(o) in {key(a) for a in anchored}}
+        if "_without_" in name:  # anchored LIET with exactly one setting as the paper has it
+            assert len(changed) == 1 and all(o.split("=", 1)[1] == paper[key(o)] for o in changed), name
+        else:  # only an entry named for it changes an anchored setting's value
+            assert {key(o) for o in changed} == (
+                {"loss.anchor"} if name == "liet_anchored_anchor300" else set()), name
     cfg = _config("liet", REPRODUCE.STUDY["liet_anchored_anchor300"].overrides)
     assert cfg["loss"]["anchor"] == 300 and cfg["loss"]["aa_masked_statistics"] is True
     cfg = _config("liet", REPRODUCE.STUDY["liet_anchored_aa_schedule"].overrides)
@@ -75,8 +77,25 @@ def test_the_anchored_settings_are_one_list_shared_by_every_anchored_entry():
     assert _config("iid_li", REPRODUCE.STUDY["iid_li_ic_norm"].overrides)["loss"]["ic_normalize"]
 
 
+def test_paper_liet_entries_train_eq_9_and_the_quick_preset_the_anchored_path():
+    """The quick preset takes the measured LiDAR-path settings; "LIET as in the paper" and
+    its Table 3 / 4 ablations set them back, so their loss is recipes/configs/liet.yaml's
+    (less the VGG term, which needs weights this machine cannot download)."""
+    quick = _config("liet", [])["loss"]
+    assert (quick["anchor"], quick["aa_masked_statistics"]) == (100, True)
+    method = get_method("liet")
+    paper = config_to_dict(method.load_config(method.preset_path("paper"), []))["loss"]
+    liet = _config("liet", REPRODUCE.STUDY["liet"].overrides)["loss"]
+    vgg = {"vgg", "vgg_pretrained"}
+    assert {k: v for k, v in liet.items() if k not in vgg} == {
+        k: v for k, v in paper.items() if k not in vgg}
+    for name, entry in REPRODUCE.STUDY.items():
+        if entry.method == "liet" and (entry.base == "liet" or name == "liet") and name != "liet_anchored":
+            assert set(REPRODUCE.PAPER_LIDAR_PATH) <= set(entry.overrides), name
+
+
 def test_the_ablations_switch_what_the_tables_name():
-    liet = _config("liet", [])
+    liet = _config("liet", REPRODUCE.STUDY["liet"].overrides)
     assert liet["loss"]["aa"] > 0 and liet["loss"]["smooth"] == 0 and liet["loss"]["anchor"] == 0
     assert liet["loss"]["ilc"] and liet["loss"]["instance_norm"] and liet["loss"]["grayscale"]
     assert _config("usi3d", [])["loss"]["smooth"] > 0
