@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 from pathlib import Path
 
@@ -12,8 +13,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def _dry_run(target: str, *variables: str) -> str:
     """The last command ``make -n target`` would run (the set-up stamp taken as made)."""
-    out = subprocess.run(["make", "-n", "-o", ".venv/.installed", target, *variables], cwd=ROOT,
-                         capture_output=True, text=True, check=True).stdout
+    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
+    out = subprocess.run(["make", "-n", "--no-print-directory", "-o", ".venv/.installed", target,
+                          *variables], cwd=ROOT, env=env, capture_output=True, text=True,
+                         check=True).stdout
     return out.strip().splitlines()[-1]
 
 
