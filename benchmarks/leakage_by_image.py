@@ -30,11 +30,10 @@ from typing import Any
 if __name__ == "__main__" and Path(sys.path[0] or os.curdir).resolve() == Path(__file__).resolve().parent:
     sys.path[0] = str(Path(__file__).resolve().parents[1])  # this checkout's liet
 
-import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from liet.eval import dense, evaluate_model  # noqa: E402
+from liet.eval import Evaluator, dense, evaluate_model  # noqa: E402
 from liet.eval.evaluate import dataset_encoding  # noqa: E402
 from liet.eval.whdr import as_hwc, linearize  # noqa: E402
 
@@ -47,7 +46,8 @@ class ImageLeakage:
         name: the image name.
         numerator: ``sum_m n_m * ratio_m`` over the image's counted materials.
         weight: ``sum_m n_m`` (in-shadow pixels of the counted materials; 0: none counts).
-        median_gray: median linear gray level of the predicted albedo over the image.
+        median_gray: median linear gray level of the predicted albedo over the image
+            (at the prediction's resolution).
         dark_share: share of the albedo's pixels whose stored gray is below 1/255.
     """
 
@@ -66,14 +66,14 @@ class ImageLeakage:
 class LeakageByImage:
     """A :class:`liet.eval.Scorer` that keeps each image's leakage terms.
 
-    It reads the prediction and the ground truth the way :class:`liet.eval.Evaluator`
-    does (decoded to linear light with ``encoding``; the albedo resized to the ground
-    truth's size), so that the images' terms sum to the evaluator's pooled figure.
+    Each image is scored by its own :class:`liet.eval.Evaluator` (same encoding and
+    leakage options as the pooled one), so the images' terms are the evaluator's own and
+    sum to its pooled figure.
 
     Args:
         encoding: how the stored values encode light (:func:`liet.eval.whdr.linearize`).
-        **options: ``levels``, ``min_pixels``, ``margin`` of
-            :func:`liet.eval.dense.shadow_leakage_terms` (the evaluator's defaults).
+        **options: ``leakage_levels``, ``leakage_min_pixels``, ``leakage_margin`` of
+            :class:`liet.eval.Evaluator` (its defaults).
     """
 
     needs_lidar = False
@@ -87,20 +87,13 @@ class LeakageByImage:
         for name, albedo, truth in zip(batch.names, batch.albedo, batch.ground_truth):
             if truth.get("albedo") is None or truth.get("shadow") is None:
                 continue
-            target = linearize(as_hwc(truth["albedo"], f"ground-truth albedo of {name!r}")
-                               .astype(np.float64), self.encoding)
-            stored = as_hwc(albedo, f"albedo of {name!r}").astype(np.float32)
-            h, w = target.shape[:2]
-            if stored.shape[:2] != (h, w):
-                shrink = stored.shape[0] > h
-                stored = cv2.resize(stored, (w, h), interpolation=cv2.INTER_AREA if shrink
-                                    else cv2.INTER_LINEAR)
-            stored_gray = stored.astype(np.float64).mean(-1)
-            gray = np.maximum(dense.gray(linearize(stored.astype(np.float64), self.encoding)), 1e-10)
-            shadow = np.asarray(truth["shadow"]) > 0
-            num, den = dense.shadow_leakage_terms(gray, target, shadow, **self.options)
-            self.images.append(ImageLeakage(name, num, den, float(np.median(gray)),
-                                            float(np.mean(stored_gray < 1 / 255))))
+            ev = Evaluator(None, encoding=self.encoding, **self.options)
+            ev.add(name, albedo, gt_albedo=truth["albedo"], shadow_mask=truth["shadow"])
+            num, den = ev.leakage_terms
+            stored = as_hwc(albedo, f"albedo of {name!r}").astype(np.float64)
+            linear_gray = dense.gray(linearize(stored, self.encoding))
+            self.images.append(ImageLeakage(name, num, den, float(np.median(linear_gray)),
+                                            float(np.mean(stored.mean(-1) < 1 / 255))))
 
     def result(self) -> dict[str, Any]:
         return {"leakage_by_image": list(self.images)}

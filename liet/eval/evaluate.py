@@ -308,6 +308,12 @@ class Evaluator:
                 self._leak[0] += num
                 self._leak[1] += den
 
+    @property
+    def leakage_terms(self) -> tuple[float, float]:
+        """``(sum n_m * ratio_m, sum n_m)`` of the shadow leakage pooled so far
+        (:func:`liet.eval.dense.shadow_leakage_terms`); ``shadow_leakage`` is their ratio."""
+        return self._leak[0], self._leak[1]
+
     def result(self, strict: bool = False) -> dict[str, Any]:
         """All figures so far (see the module docstring for the keys).
 

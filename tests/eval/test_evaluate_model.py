@@ -207,7 +207,7 @@ def test_cli(dataset, tmp_path, capsys):
     assert "no_such_model" in capsys.readouterr().err
 
 
-def test_leakage_by_image_finds_the_image_that_decides_the_pool(dataset, capsys):
+def test_leakage_by_image_finds_the_image_that_decides_the_pool(dataset):
     """benchmarks/leakage_by_image.py: the images' terms sum to the evaluator's pooled
     leakage, and an albedo crushed to black outside the shadow in one image (a vanishing
     denominator) is the image it names first."""
