@@ -208,14 +208,37 @@ class IntrinsicModel(DecompositionModel):
             raise AttributeError(f"{self.name} has no style merger")
         return self.merger(style_r, style_s)
 
-    def discriminate(self, domain: str, x: Tensor) -> list[Tensor]:
-        """``D_domain(x)``: list of per-scale maps (B, 1, h_k, w_k)."""
+    def _discriminator(self, domain: str) -> nn.Module:
         try:
-            dis = self.discriminators[domain]
+            return self.discriminators[domain]
         except KeyError:
             raise KeyError(f"{self.name} has no discriminator for {domain!r}; "
                            f"discriminators: {list(self.discriminators)}") from None
-        return dis(x)
+
+    def discriminate(self, domain: str, x: Tensor) -> list[Tensor]:
+        """``D_domain(x)``: list of per-scale maps (B, 1, h_k, w_k)."""
+        return self._discriminator(domain)(x)
+
+    def discriminate_many(self, domain: str, xs: list[Tensor]) -> list[list[Tensor]]:
+        """``[D_domain(x) for x in xs]``, computed as one call on the inputs stacked along
+        the batch where that gives the same values.
+
+        Each ``x`` is (B_i, C, H, W) with the same C, H, W; the result holds, per input, its
+        list of per-scale maps (B_i, 1, h_k, w_k) (views of the stacked call's maps). The
+        stacked call is the same function per sample -- a discriminator treats samples
+        independently unless it holds a batch-statistics norm in training mode (e.g.
+        ``dis_norm: bn``), and then each input is scored on its own -- so the values and
+        gradients are those of the separate calls up to rounding. At the small presets'
+        batch of 1 a discriminator call is mostly per-op overhead: one call on three
+        samples takes ~0.6x the time of three calls (``benchmarks/RESULTS.md``).
+        """
+        dis = self._discriminator(domain)
+        shapes = {tuple(x.shape[1:]) for x in xs}
+        if len(xs) < 2 or len(shapes) > 1 or _mixes_samples(dis):
+            return [dis(x) for x in xs]
+        sizes = [x.shape[0] for x in xs]
+        per_scale = [out.split(sizes) for out in dis(torch.cat(xs))]
+        return [list(maps) for maps in zip(*per_scale)]
 
     def densify(self, lidar: Tensor, mask: Tensor, image: Tensor) -> Tensor:
         """IID-LI: sparse intensity, its mask and the RGB image (all [0, 1]) -> dense intensity
@@ -305,3 +328,11 @@ def register_architecture(name: str, arch: Architecture, summary: str) -> None:
     build.__name__ = build.__qualname__ = name
     build.__doc__ = summary
     register_model(build, name=name, config=hook)
+
+
+def _mixes_samples(module: nn.Module) -> bool:
+    """Whether ``module``'s output for one sample depends on the other samples of its batch:
+    a batch-statistics norm (BatchNorm, SyncBatchNorm) in training mode or without running
+    statistics."""
+    return any(isinstance(m, nn.modules.batchnorm._BatchNorm)
+               and (m.training or not m.track_running_stats) for m in module.modules())

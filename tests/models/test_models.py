@@ -122,6 +122,59 @@ def test_training_api_surface():
     assert torch.equal(m.from_network(torch.tensor([-1.0, 1.0])), torch.tensor([0.0, 1.0]))
 
 
+@pytest.mark.parametrize("dis_norm", ["none", "instance", "layer", "batch"])
+def test_discriminate_many_equals_separate_calls(dis_norm):
+    """Stacked or not, each input gets the maps and gradients of its own call; with a
+    batch-statistics norm (batch, training mode) the inputs must not be stacked at all."""
+    torch.manual_seed(0)
+    m = liet.create_model("usi3d", **SMALL, dis_norm=dis_norm).double()
+    xs = [torch.rand(b, 3, 128, 128, dtype=torch.float64) * 2 - 1
+          for b in (1, 2, 1)]
+    xs = [x.detach().requires_grad_() for x in xs]
+    many = m.discriminate_many("R", xs)
+    assert len(many) == 3
+    for x, maps in zip(xs, many):
+        one = m.discriminate("R", x)
+        assert [t.shape for t in maps] == [t.shape for t in one]
+        for a, b in zip(maps, one):
+            torch.testing.assert_close(a, b, rtol=1e-10, atol=1e-12)
+    # gradients w.r.t. the inputs and the weights, stacked vs separate
+    loss = sum((t ** 2).mean() * (i + 1) for i, maps in enumerate(many) for t in maps)
+    grads = torch.autograd.grad(loss, [*xs, *m.discriminators["R"].parameters()])
+    loss1 = sum((t ** 2).mean() * (i + 1) for i, x in enumerate(xs)
+                for t in m.discriminate("R", x))
+    grads1 = torch.autograd.grad(loss1, [*xs, *m.discriminators["R"].parameters()])
+    for a, b in zip(grads, grads1):
+        torch.testing.assert_close(a, b, rtol=1e-9, atol=1e-12)
+
+
+def test_discriminate_many_stacks_only_where_exact(monkeypatch):
+    m = liet.create_model("usi3d", **SMALL)
+    calls = []
+    dis = m.discriminators["R"]
+    orig = dis.forward
+    monkeypatch.setattr(dis, "forward", lambda x: calls.append(x.shape[0]) or orig(x))
+    x = torch.zeros(1, 3, 128, 128)
+    m.discriminate_many("R", [x, x, x])
+    assert calls == [3]  # one stacked call
+    calls.clear()
+    m.discriminate_many("R", [x, torch.zeros(1, 3, 64, 64)])
+    assert calls == [1, 1]  # sizes differ: separate calls
+    bn = liet.create_model("usi3d", **SMALL, dis_norm="batch")
+    bn_dis = bn.discriminators["R"]
+    bn_orig = bn_dis.forward
+    monkeypatch.setattr(bn_dis, "forward", lambda x: calls.append(x.shape[0]) or bn_orig(x))
+    calls.clear()
+    bn.discriminate_many("R", [x, x])
+    assert calls == [1, 1]  # batch statistics would mix the inputs
+    calls.clear()
+    bn.eval()
+    bn.discriminate_many("R", [x, x])
+    assert calls == [2]  # running statistics: per sample again
+    with pytest.raises(KeyError, match="no discriminator for 'X'"):
+        m.discriminate_many("X", [x])
+
+
 def test_iid_li_prepare_image_and_densify():
     m = liet.create_model("iid_li", **SMALL)
     image, lidar = _inputs(1, 64, 64)

@@ -254,9 +254,9 @@ class LIETObjective(Objective):
         reals = {"R": x_R, "S": x_S, "L": x_L, "I": x_I}
         adv: Tensor | float = 0.0
         for d, fs in fakes.items():
-            real_out = model.discriminate(d, reals[d])
-            for f in fs:
-                adv = adv + self.gan.discriminator(model.discriminate(d, f), real_out)
+            real_out, *fake_outs = model.discriminate_many(d, [reals[d], *fs])
+            for fake_out in fake_outs:
+                adv = adv + self.gan.discriminator(fake_out, real_out)
         return {"adv": adv}  # type: ignore[dict-item]
 
     # ----------------------------------------------------------------- generator
@@ -298,8 +298,11 @@ class LIETObjective(Objective):
                 terms["cnt"] = self.cnt_loss(
                     [(recoded[k][0], c) for k, (_, _, _, c) in translations.items()])
         if self.active("adv"):
-            terms["adv"] = sum(self.gan.generator(model.discriminate(d, x))
-                               for d, x, _, _ in translations.values())
+            by_domain: dict[str, list[Tensor]] = {}
+            for d, x, _, _ in translations.values():
+                by_domain.setdefault(d, []).append(x)
+            terms["adv"] = sum(self.gan.generator(out) for d, xs in by_domain.items()
+                               for out in model.discriminate_many(d, xs))
         if self.active("img"):
             x_LL = to01(model.decode("L", c_L, p_L))
             pairs = [(to01(model.decode("I", c_I, p_I)), image01),

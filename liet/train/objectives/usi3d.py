@@ -130,10 +130,10 @@ class USI3DObjective(Objective):
                        model.decode("R", model.encode_content("S", x_S), z_R)]
             fakes_S = [model.decode("S", c_I, codes["S"]),
                        model.decode("S", model.encode_content("R", x_R), z_S)]
-        real_R = model.discriminate("R", x_R)
-        real_S = model.discriminate("S", x_S)
-        adv = sum(self.gan.discriminator(model.discriminate("R", f), real_R) for f in fakes_R)
-        adv = adv + sum(self.gan.discriminator(model.discriminate("S", f), real_S) for f in fakes_S)
+        real_R, *outs_R = model.discriminate_many("R", [x_R, *fakes_R])
+        real_S, *outs_S = model.discriminate_many("S", [x_S, *fakes_S])
+        adv = sum(self.gan.discriminator(f, real_R) for f in outs_R)
+        adv = adv + sum(self.gan.discriminator(f, real_S) for f in outs_S)
         return {"adv": adv}
 
     # ----------------------------------------------------------------- generator
@@ -170,11 +170,10 @@ class USI3DObjective(Objective):
         terms: Terms = dict(extra)
         if self.active("adv"):
             g = self.gan.generator
-            terms["adv"] = (
-                g(model.discriminate("R", x_RS)) + g(model.discriminate("R", x_RI))
-                + g(model.discriminate("R", x_RIz)) + g(model.discriminate("S", x_SR))
-                + g(model.discriminate("S", x_SI)) + g(model.discriminate("S", x_SIz))
-            )
+            out_RS, out_RI, out_RIz = model.discriminate_many("R", [x_RS, x_RI, x_RIz])
+            out_SR, out_SI, out_SIz = model.discriminate_many("S", [x_SR, x_SI, x_SIz])
+            terms["adv"] = (g(out_RS) + g(out_RI) + g(out_RIz)
+                            + g(out_SR) + g(out_SI) + g(out_SIz))
         if self.active("img"):
             terms["img"] = self.img_loss([
                 (to01(model.decode("I", c_I, p_I)), image01),
