@@ -227,7 +227,7 @@ class IntrinsicModel(DecompositionModel):
         list of per-scale maps (B_i, 1, h_k, w_k) (views of the stacked call's maps). The
         stacked call is the same function per sample -- a discriminator treats samples
         independently unless it holds a batch-statistics norm in training mode (e.g.
-        ``dis_norm: bn``), and then each input is scored on its own -- so the values and
+        ``dis_norm: batch``), and then each input is scored on its own -- so the values and
         gradients are those of the separate calls up to rounding. At the small presets'
         batch of 1 a discriminator call is mostly per-op overhead: one call on three
         samples takes ~0.6x the time of three calls (``benchmarks/RESULTS.md``).
