@@ -128,9 +128,8 @@ def test_discriminate_many_equals_separate_calls(dis_norm):
     batch-statistics norm (batch, training mode) the inputs must not be stacked at all."""
     torch.manual_seed(0)
     m = liet.create_model("usi3d", **SMALL, dis_norm=dis_norm).double()
-    xs = [torch.rand(b, 3, 128, 128, dtype=torch.float64) * 2 - 1
+    xs = [(torch.rand(b, 3, 128, 128, dtype=torch.float64) * 2 - 1).requires_grad_()
           for b in (1, 2, 1)]
-    xs = [x.detach().requires_grad_() for x in xs]
     many = m.discriminate_many("R", xs)
     assert len(many) == 3
     for x, maps in zip(xs, many):
