@@ -71,6 +71,33 @@ def test_terms_are_finite_and_named(name):
     assert g_total.item() == pytest.approx(sum(w[k] * v for k, v in g_terms.items()), rel=1e-5)
 
 
+ADVERSARIAL_PARTS = {
+    "usi3d": ({"RI", "RS", "SI", "SR"}, {"RI", "RIz", "RS", "SI", "SIz", "SR"}),
+    "iid_li": ({"RI", "RS", "SI", "SR"}, {"RI", "RIz", "RS", "SI", "SIz", "SR"}),
+    "liet": ({"RI", "RL", "SI", "SL", "LI", "IL"}, {"RI", "RL", "SI", "SL", "LI", "IL"}),
+}
+
+
+@pytest.mark.parametrize("name", ["usi3d", "iid_li", "liet"])
+def test_step_diagnostics_split_the_adversarial_terms_by_translation(name):
+    """diag/d_adv/<translation> and diag/g_adv/<translation>: one per fake the
+    discriminators score, each a non-negative loss, summing to d/adv and g/adv."""
+    model, obj = make(name)
+    b = batch()
+    assert not any("_adv/" in k for k in obj.step_diagnostics())  # nothing before a step
+    _, d_terms = obj.discriminator_loss(model, b)
+    _, g_terms = obj.generator_loss(model, b)
+    diag = obj.step_diagnostics()
+    d_parts = {k.split("/")[1]: v for k, v in diag.items() if k.startswith("d_adv/")}
+    g_parts = {k.split("/")[1]: v for k, v in diag.items() if k.startswith("g_adv/")}
+    assert (set(d_parts), set(g_parts)) == ADVERSARIAL_PARTS[name]
+    assert all(v >= 0 and math.isfinite(v) for v in [*d_parts.values(), *g_parts.values()])
+    assert sum(d_parts.values()) == pytest.approx(d_terms["adv"], rel=1e-5)
+    assert sum(g_parts.values()) == pytest.approx(g_terms["adv"], rel=1e-5)
+    # each part is its own translation's loss, not a share of the total
+    assert len(set(round(v, 6) for v in g_parts.values())) > 1
+
+
 @pytest.mark.parametrize("name", ["usi3d", "iid_li", "liet"])
 def test_discriminator_step_builds_no_generator_graph(name):
     model, obj = make(name)

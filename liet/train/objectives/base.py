@@ -75,6 +75,8 @@ class Objective(nn.Module):
         self.step = 0
         # the discriminator's adversarial loss carries the generator's adversarial weight
         self._d_sum = WeightedSum({"adv": self.weights.get("adv", 1.0)})
+        #: "d" / "g" -> {translation: its adversarial loss, detached} of the last step
+        self._adv_parts: dict[str, dict[str, Tensor]] = {}
 
     def weight_factor(self, term: str, step: int) -> float:
         """The factor in [0, 1] a term's weight is multiplied by at ``step`` (a schedule).
@@ -108,9 +110,26 @@ class Objective(nn.Module):
         raise NotImplementedError
 
     def step_diagnostics(self) -> dict[str, float]:
-        """Cheap figures of the last generator step that are not loss terms (logged with
-        the terms as ``diag/<name>``); none by default."""
-        return {}
+        """Cheap figures of the last iteration that are not loss terms (logged with the
+        terms as ``diag/<name>``).
+
+        By default the adversarial term split by translation (:meth:`_keep_adversarial_parts`):
+        ``d_adv/RI`` is the discriminator's loss on the real albedo against x_RI, ``g_adv/RI``
+        the generator's on x_RI, and so on; they sum to ``d/adv`` and ``g/adv``. A
+        discriminator that wins shows as its ``d_adv`` falling and its ``g_adv`` rising.
+        """
+        parts = [(f"{role}_adv/{name}", v) for role, named in self._adv_parts.items()
+                 for name, v in named.items()]
+        if not parts:
+            return {}
+        values = torch.stack([v.float().reshape(()) for _, v in parts]).tolist()
+        return {k: v for (k, _), v in zip(parts, values)}
+
+    def _keep_adversarial_parts(self, role: str, parts: Mapping[str, Tensor]) -> None:
+        """Keep the adversarial loss of each translation of the ``role`` ("d" or "g") step,
+        detached, for :meth:`step_diagnostics`. Names are the translation's target domain
+        then its source: ``"RI"`` is x_RI (albedo from the image), ``"SL"`` x_SL."""
+        self._adv_parts[role] = {k: v.detach() for k, v in parts.items()}
 
     # ----------------------------------------------------------------- losses
     @staticmethod

@@ -251,13 +251,15 @@ class LIETObjective(Objective):
                 fakes["L"] = [self._mask_lidar(model, model.decode("L", c_I, cI["L"]),
                                                batch["mask"])]
                 fakes["I"] = [model.decode("I", c_L, cL["I"])]
+        sources = {"R": "IL", "S": "IL", "L": "I", "I": "L"}  # the fakes' sources, in order
         reals = {"R": x_R, "S": x_S, "L": x_L, "I": x_I}
-        adv: Tensor | float = 0.0
+        parts: Terms = {}
         for d, fs in fakes.items():
             real_out, *fake_outs = model.discriminate_many(d, [reals[d], *fs])
-            for fake_out in fake_outs:
-                adv = adv + self.gan.discriminator(fake_out, real_out)
-        return {"adv": adv}  # type: ignore[dict-item]
+            for source, fake_out in zip(sources[d], fake_outs):
+                parts[d + source] = self.gan.discriminator(fake_out, real_out)
+        self._keep_adversarial_parts("d", parts)
+        return {"adv": sum(parts.values())}  # type: ignore[dict-item]
 
     # ----------------------------------------------------------------- generator
     def generator_terms(self, model: IntrinsicModel, batch: dict[str, Any]) -> Terms:
@@ -298,11 +300,13 @@ class LIETObjective(Objective):
                 terms["cnt"] = self.cnt_loss(
                     [(recoded[k][0], c) for k, (_, _, _, c) in translations.items()])
         if self.active("adv"):
-            by_domain: dict[str, list[Tensor]] = {}
-            for d, x, _, _ in translations.values():
-                by_domain.setdefault(d, []).append(x)
-            terms["adv"] = sum(self.gan.generator(out) for d, xs in by_domain.items()
-                               for out in model.discriminate_many(d, xs))
+            by_domain: dict[str, dict[str, Tensor]] = {}
+            for name, (d, x, _, _) in translations.items():
+                by_domain.setdefault(d, {})[name] = x
+            parts = {name: self.gan.generator(out) for d, xs in by_domain.items()
+                     for name, out in zip(xs, model.discriminate_many(d, list(xs.values())))}
+            self._keep_adversarial_parts("g", parts)
+            terms["adv"] = sum(parts.values())  # type: ignore[assignment]
         if self.active("img"):
             x_LL = to01(model.decode("L", c_L, p_L))
             pairs = [(to01(model.decode("I", c_I, p_I)), image01),
@@ -338,17 +342,21 @@ class LIETObjective(Objective):
         return albedo.clamp_min(1e-6) ** self.cfg.lidar_gamma
 
     def step_diagnostics(self) -> dict[str, float]:
-        """``rank_corr``: the rank correlation of gray x_RL with the LiDAR intensity on the
-        observed points of the last generator step's batch (mean over its samples); < 0 is
-        an inverted LiDAR path (:mod:`liet.eval.lidar_path`)."""
+        """The adversarial parts (:meth:`Objective.step_diagnostics`) and ``rank_corr``: the
+        rank correlation of gray x_RL with the LiDAR intensity on the observed points of the
+        last generator step's batch (mean over its samples); < 0 is an inverted LiDAR path
+        (:mod:`liet.eval.lidar_path`)."""
+        figures = super().step_diagnostics()
         last = getattr(self, "_last_lidar_path", None)
         if last is None:
-            return {}
+            return figures
         x_rl, lidar, mask = last
         gray = kornia.color.rgb_to_grayscale(x_rl.float())
         corr = [rank_correlation(g[0], lid[0], m[0]) for g, lid, m in zip(gray, lidar, mask)]
         corr = [c for c in corr if c == c]
-        return {"rank_corr": sum(corr) / len(corr)} if corr else {}
+        if corr:
+            figures["rank_corr"] = sum(corr) / len(corr)
+        return figures
 
     def weight_factor(self, term: str, step: int) -> float:
         return self.cfg.aa_factor(step) if term == "aa" else 1.0

@@ -130,11 +130,13 @@ class USI3DObjective(Objective):
                        model.decode("R", model.encode_content("S", x_S), z_R)]
             fakes_S = [model.decode("S", c_I, codes["S"]),
                        model.decode("S", model.encode_content("R", x_R), z_S)]
-        real_R, *outs_R = model.discriminate_many("R", [x_R, *fakes_R])
-        real_S, *outs_S = model.discriminate_many("S", [x_S, *fakes_S])
-        adv = sum(self.gan.discriminator(f, real_R) for f in outs_R)
-        adv = adv + sum(self.gan.discriminator(f, real_S) for f in outs_S)
-        return {"adv": adv}
+        real_R, out_RI, out_RS = model.discriminate_many("R", [x_R, *fakes_R])
+        real_S, out_SI, out_SR = model.discriminate_many("S", [x_S, *fakes_S])
+        d = self.gan.discriminator
+        parts = {"RI": d(out_RI, real_R), "RS": d(out_RS, real_R),
+                 "SI": d(out_SI, real_S), "SR": d(out_SR, real_S)}
+        self._keep_adversarial_parts("d", parts)
+        return {"adv": (parts["RI"] + parts["RS"]) + (parts["SI"] + parts["SR"])}
 
     # ----------------------------------------------------------------- generator
     def generator_terms(self, model: IntrinsicModel, batch: dict[str, Any]) -> Terms:
@@ -172,8 +174,10 @@ class USI3DObjective(Objective):
             g = self.gan.generator
             out_RS, out_RI, out_RIz = model.discriminate_many("R", [x_RS, x_RI, x_RIz])
             out_SR, out_SI, out_SIz = model.discriminate_many("S", [x_SR, x_SI, x_SIz])
-            terms["adv"] = (g(out_RS) + g(out_RI) + g(out_RIz)
-                            + g(out_SR) + g(out_SI) + g(out_SIz))
+            parts = {"RS": g(out_RS), "RI": g(out_RI), "RIz": g(out_RIz),
+                     "SR": g(out_SR), "SI": g(out_SI), "SIz": g(out_SIz)}
+            self._keep_adversarial_parts("g", parts)
+            terms["adv"] = sum(parts.values())  # type: ignore[assignment]
         if self.active("img"):
             terms["img"] = self.img_loss([
                 (to01(model.decode("I", c_I, p_I)), image01),
