@@ -17,6 +17,7 @@ minimises ``loss(D(fake), real)``. Detach the fake images before the discriminat
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Literal
 
@@ -164,6 +165,20 @@ class AdversarialLoss(nn.Module):
     def discriminator(self, fake_outputs: Outputs, real_outputs: Outputs) -> Tensor:
         """Discriminator loss, see :func:`adversarial_discriminator_loss`."""
         return adversarial_discriminator_loss(fake_outputs, real_outputs, self.mode)
+
+    def undecided(self, outputs: Outputs) -> float:
+        """The discriminator loss of a discriminator that cannot tell real from fake, for
+        outputs with the scales of ``outputs``: the best constant score, 1/2 per scale for
+        ``lsgan`` (score 0.5), ``2 ln 2`` per scale for ``nsgan`` (logit 0). A discriminator
+        loss far below it means the discriminator separates the two with confidence.
+
+        Example:
+            >>> import torch
+            >>> AdversarialLoss().undecided([torch.zeros(1, 1, 4, 4)] * 3)
+            1.5
+        """
+        per_scale = 0.5 if self.mode == "lsgan" else 2.0 * math.log(2.0)
+        return per_scale * len(_as_scales(outputs, "outputs"))
 
     def extra_repr(self) -> str:
         return f"mode={self.mode!r}"

@@ -104,6 +104,13 @@ from .visuals import save_grid
 __all__ = ["GANTrainer", "NonFiniteLossError", "TrainingInterrupted", "quiet_gc",
            "resume_command", "seed_everything"]
 
+#: A discriminator whose loss on one translation's pair stays below this share of an
+#: undecided discriminator's is winning. Measured (docs/lidar_path.md): seed 1 of anchored
+#: LIET, which collapses, falls below it at step 290 (D_R against x_RL; 16 % at step 300);
+#: seed 0, which recovers, never goes below 39 % (D_R against x_RL at step 190) over
+#: windows of 10 logs.
+DISCRIMINATOR_WINS_BELOW = 0.25
+
 
 class NonFiniteLossError(FloatingPointError):
     """A loss term became NaN or inf; the run stops before the step is applied."""
@@ -242,6 +249,8 @@ class GANTrainer:
         self._aa_history: list[tuple[int, float]] = []  # (step, test L_AA) of the evaluations
         self._rank_corrs: list[float] = []  # diag/rank_corr of the logged steps
         self._warned_inverted = False
+        self._d_adv_parts: dict[str, list[float]] = {}  # diag/d_adv/<translation> logged
+        self._warned_winning: set[str] = set()
 
     # ================================================================ setup
     def setup(self, evaluates: bool | None = None) -> None:
@@ -590,6 +599,7 @@ class GANTrainer:
                 values["time/it_s"] = (time.perf_counter() - t0) / max(1, self.step - n0)
                 values.update({f"diag/{k}": v for k, v in self.objective.step_diagnostics().items()})
                 self._watch_rank_corr(values.get("diag/rank_corr"))
+                self._watch_discriminators(values)
                 self.logger.log(self.step, values)
             self.logger.progress(self.step, {"g": values["g/total"], "d": values["d/total"]})
             if env.is_main and cfg.image_every > 0 and self._due(cfg.image_every, last):
@@ -627,6 +637,34 @@ class GANTrainer:
                     f"ranks against the LiDAR intensity on the training batches (diag/rank_corr "
                     f"{sum(recent) / window:+.2f} over the last {window} logs); L_AA copies the "
                     "inversion into the albedo (anchor the path: loss.anchor)")
+
+    def _watch_discriminators(self, values: dict[str, float], window: int = 10) -> None:
+        """Warn once per translation when a discriminator wins: its part of the D loss
+        (``diag/d_adv/<translation>``), averaged over the last ``window`` logged steps, is
+        below :data:`DISCRIMINATOR_WINS_BELOW` of an undecided discriminator's
+        (``objective.undecided_d_adv``). The generator has stopped fooling it, the start of a
+        GAN collapse (docs/lidar_path.md, "Where seed 1's crushed albedo comes from")."""
+        undecided = getattr(self.objective, "undecided_d_adv", None)
+        if not undecided:
+            return
+        for key, value in values.items():
+            if not key.startswith("diag/d_adv/") or not math.isfinite(value):
+                continue
+            name = key.rsplit("/", 1)[1]
+            recent = self._d_adv_parts.setdefault(name, [])
+            recent.append(value)
+            del recent[:-window]
+            mean = sum(recent) / len(recent)
+            if (len(recent) == window and mean < DISCRIMINATOR_WINS_BELOW * undecided
+                    and name not in self._warned_winning):
+                self._warned_winning.add(name)
+                if self.logger is not None:
+                    self.logger.write(
+                        f"[{self.recipe}] step {self.step}: WARNING discriminator D_{name[0]} "
+                        f"is winning against x_{name}: {key} {mean:.2f} over the last {window} "
+                        f"logs, {mean / undecided:.0%} of an undecided discriminator's "
+                        f"{undecided:.2f}; the generator no longer fools it, the start of a "
+                        "collapse (seen: a crushed albedo); try another seed")
 
     def after_step(self, step: int) -> None:
         """Called after every completed iteration (a hook for subclasses and tests)."""

@@ -77,6 +77,9 @@ class Objective(nn.Module):
         self._d_sum = WeightedSum({"adv": self.weights.get("adv", 1.0)})
         #: "d" / "g" -> {translation: its adversarial loss, detached} of the last step
         self._adv_parts: dict[str, dict[str, Tensor]] = {}
+        #: The discriminator loss of one translation's pair when D cannot tell real from fake
+        #: (``AdversarialLoss.undecided``); set by the discriminator step.
+        self.undecided_d_adv: float | None = None
 
     def weight_factor(self, term: str, step: int) -> float:
         """The factor in [0, 1] a term's weight is multiplied by at ``step`` (a schedule).
@@ -125,11 +128,15 @@ class Objective(nn.Module):
         values = torch.stack([v.float().reshape(()) for _, v in parts]).tolist()
         return {k: v for (k, _), v in zip(parts, values)}
 
-    def _keep_adversarial_parts(self, role: str, parts: Mapping[str, Tensor]) -> None:
+    def _keep_adversarial_parts(self, role: str, parts: Mapping[str, Tensor],
+                                undecided: float | None = None) -> None:
         """Keep the adversarial loss of each translation of the ``role`` ("d" or "g") step,
         detached, for :meth:`step_diagnostics`. Names are the translation's target domain
-        then its source: ``"RI"`` is x_RI (albedo from the image), ``"SL"`` x_SL."""
+        then its source: ``"RI"`` is x_RI (albedo from the image), ``"SL"`` x_SL.
+        ``undecided``: the D step's :attr:`undecided_d_adv`."""
         self._adv_parts[role] = {k: v.detach() for k, v in parts.items()}
+        if undecided is not None:
+            self.undecided_d_adv = undecided
 
     # ----------------------------------------------------------------- losses
     @staticmethod

@@ -258,7 +258,7 @@ class LIETObjective(Objective):
             real_out, *fake_outs = model.discriminate_many(d, [reals[d], *fs])
             for source, fake_out in zip(sources[d], fake_outs):
                 parts[d + source] = self.gan.discriminator(fake_out, real_out)
-        self._keep_adversarial_parts("d", parts)
+        self._keep_adversarial_parts("d", parts, self.gan.undecided(real_out))
         return {"adv": sum(parts.values())}  # type: ignore[dict-item]
 
     # ----------------------------------------------------------------- generator

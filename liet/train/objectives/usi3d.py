@@ -135,7 +135,7 @@ class USI3DObjective(Objective):
         d = self.gan.discriminator
         parts = {"RI": d(out_RI, real_R), "RS": d(out_RS, real_R),
                  "SI": d(out_SI, real_S), "SR": d(out_SR, real_S)}
-        self._keep_adversarial_parts("d", parts)
+        self._keep_adversarial_parts("d", parts, self.gan.undecided(real_R))
         return {"adv": (parts["RI"] + parts["RS"]) + (parts["SI"] + parts["SR"])}
 
     # ----------------------------------------------------------------- generator
