@@ -39,3 +39,26 @@ def tiny_overrides(data_root: Path, run_dir: Path | None, iters: int = 2, **extr
     }
     return [f"{k}={'null' if v is None else str(v).lower() if isinstance(v, bool) else v}"
             for k, v in over.items()]
+
+
+def train_tiny_liet(data_root: Path, run_dir: Path, monkeypatch) -> tuple[list[dict], list[str], object]:
+    """Ten logged iterations of a tiny LIET run (no checkpoints, no evaluations): its
+    ``log.jsonl`` records, the lines its logger wrote (warnings included), the trainer."""
+    import json
+
+    from liet.train import GANTrainer, get_method
+
+    cfg = get_method("liet").load_config(overrides=[
+        "iters=10", "device=cpu", "threads=1", "progress=false", "log_every=1", "image_every=0",
+        "eval_every=0", "save_every=0", f"run_dir={run_dir}", f"data.root={data_root}",
+        "data.crop=64", "loss.vgg=0", *[f"model.{k}={v}" for k, v in TINY_MODEL.items()]])
+    lines: list[str] = []
+    trainer = GANTrainer(cfg, get_method("liet"))
+    trainer.setup()
+    monkeypatch.setattr(trainer.logger, "write", lines.append)
+    try:
+        trainer.train()
+    finally:
+        trainer.cleanup()
+    records = [json.loads(x) for x in (run_dir / "log.jsonl").read_text().splitlines()]
+    return records, lines, trainer

@@ -2,16 +2,13 @@
 
 from __future__ import annotations
 
-import json
-
 import pytest
 import torch
 
 from liet.losses import AdversarialLoss
-from liet.train import GANTrainer, get_method
 from liet.train.objectives import LIETObjective
 from liet.train.trainer import DISCRIMINATOR_WINS_BELOW
-from tests.train._helpers import TINY_MODEL
+from tests.train._helpers import train_tiny_liet
 
 
 @pytest.mark.parametrize(("mode", "per_scale"), [("lsgan", 0.5), ("nsgan", 1.3862944)])
@@ -41,19 +38,7 @@ def _train(tiny_data, tmp_path, monkeypatch, winning: str | None):
             return terms
 
         monkeypatch.setattr(LIETObjective, "discriminator_terms", d_wins)
-    cfg = get_method("liet").load_config(overrides=[
-        "iters=10", "device=cpu", "threads=1", "progress=false", "log_every=1", "image_every=0",
-        "eval_every=0", "save_every=0", f"run_dir={tmp_path / 'run'}", f"data.root={tiny_data}",
-        "data.crop=64", "loss.vgg=0", *[f"model.{k}={v}" for k, v in TINY_MODEL.items()]])
-    lines: list[str] = []
-    trainer = GANTrainer(cfg, get_method("liet"))
-    trainer.setup()
-    monkeypatch.setattr(trainer.logger, "write", lines.append)
-    try:
-        trainer.train()
-    finally:
-        trainer.cleanup()
-    records = [json.loads(x) for x in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
+    records, lines, trainer = train_tiny_liet(tiny_data, tmp_path / "run", monkeypatch)
     return ([r for r in records if "d/adv" in r], [x for x in lines if "is winning" in x],
             trainer.objective.undecided_d_adv)
 

@@ -11,7 +11,7 @@ import torch
 import liet
 from liet.train import GANTrainer, get_method
 from liet.train.objectives import LIETLossConfig, LIETObjective
-from tests.train._helpers import CONFIGS, TINY_MODEL
+from tests.train._helpers import CONFIGS, TINY_MODEL, train_tiny_liet
 
 ALL_OFF = {"adv": 0.0, "img": 0.0, "sty": 0.0, "cnt": 0.0, "kld": 0.0, "vgg": 0.0,
            "phy": 0.0, "aa": 0.0, "smooth": 0.0, "anchor": 0.0}
@@ -146,19 +146,7 @@ def test_step_diagnostics_and_the_early_inversion_warning(tiny_data, tmp_path, m
         return terms
 
     monkeypatch.setattr(LIETObjective, "generator_terms", inverted_last)
-    cfg = get_method("liet").load_config(overrides=[
-        "iters=10", "device=cpu", "threads=1", "progress=false", "log_every=1", "image_every=0",
-        "eval_every=0", "save_every=0", f"run_dir={tmp_path / 'run'}", f"data.root={tiny_data}",
-        "data.crop=64", "loss.vgg=0", *[f"model.{k}={v}" for k, v in TINY_MODEL.items()]])
-    lines = []
-    trainer = GANTrainer(cfg, get_method("liet"))
-    trainer.setup()
-    monkeypatch.setattr(trainer.logger, "write", lines.append)
-    try:
-        trainer.train()
-    finally:
-        trainer.cleanup()
-    records = [json.loads(x) for x in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
+    records, lines, _ = train_tiny_liet(tiny_data, tmp_path / "run", monkeypatch)
     corrs = [r["diag/rank_corr"] for r in records if "diag/rank_corr" in r]
     assert len(corrs) == 10 and all(c == pytest.approx(-1.0) for c in corrs)
     warnings = [x for x in lines if "WARNING inverted LiDAR path" in x]
