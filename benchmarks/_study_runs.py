@@ -114,7 +114,7 @@ class Run:
 
 def plan(entries: Sequence[Entry], out: Path, modes: Sequence[str],
          ablation_modes: Sequence[str], seeds: Sequence[int] | None,
-         ablation_seeds: int) -> list[Run]:
+         ablation_seeds: int | Sequence[int]) -> list[Run]:
     """Every run of ``entries``, ordered so that headline entries and low seeds go first
     (headline before ablation, then seed, then mode, then the entries' order).
 
@@ -125,7 +125,8 @@ def plan(entries: Sequence[Entry], out: Path, modes: Sequence[str],
         ablation_modes: the modes of the other entries.
         seeds: the seeds of the headline entries (``None``: ``0..entry.seeds-1``); other
             entries with their own count run seeds ``0..entry.seeds-1``.
-        ablation_seeds: the number of seeds of the other entries (seeds ``0..n-1``).
+        ablation_seeds: the seeds of the other entries: a count ``n`` (seeds ``0..n-1``) or
+            the seeds themselves.
     """
     runs = []
     for index, entry in enumerate(entries):
@@ -136,7 +137,8 @@ def plan(entries: Sequence[Entry], out: Path, modes: Sequence[str],
         elif entry.seeds is not None:
             entry_seeds = range(entry.seeds)
         else:
-            entry_seeds = range(ablation_seeds)
+            entry_seeds = (range(ablation_seeds) if isinstance(ablation_seeds, int)
+                           else ablation_seeds)
         run_modes = [ANY_MODE] if entry.lidar_free else list(entry_modes)
         for seed in entry_seeds:
             for m_index, mode in enumerate(run_modes):

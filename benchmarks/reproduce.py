@@ -184,9 +184,9 @@ def select_entries(only: str | None, groups: str | None) -> list[Entry]:
     return [e for e in ENTRIES if e.group in chosen]
 
 
-def parse_seeds(spec: str | None) -> list[int] | None:
-    """``--seeds``: ``N`` (seeds 0..N-1) or a comma-separated list (``1,2``; one seed k:
-    ``k,``); ``None`` keeps each entry's own count."""
+def parse_seeds(spec: str | None, flag: str = "--seeds") -> list[int] | None:
+    """``--seeds`` (and ``--ablation-seeds``): ``N`` (seeds 0..N-1) or a comma-separated
+    list (``1,2``; one seed k: ``k,``); ``None`` keeps each entry's own count."""
     if spec is None:
         return None
     if "," in spec:
@@ -194,7 +194,7 @@ def parse_seeds(spec: str | None) -> list[int] | None:
     else:
         seeds = list(range(int(spec)))
     if not seeds or min(seeds) < 0:
-        raise ValueError(f"--seeds {spec!r}: give a count >= 1 or seeds >= 0")
+        raise ValueError(f"{flag} {spec!r}: give a count >= 1 or seeds >= 0")
     return seeds
 
 
@@ -227,7 +227,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default: the first of --modes)")
     p.add_argument("--seeds", help="seeds of the headline entries: N (0..N-1) or a list '1,2' "
                    f"(default {HEADLINE_SEEDS})")
-    p.add_argument("--ablation-seeds", type=int, default=1, help="seeds of the other entries")
+    p.add_argument("--ablation-seeds", default="1",
+                   help="seeds of the other entries, as --seeds: N or a list (default 1)")
     p.add_argument("--iters", type=int, default=DEFAULT_ITERS, help="iterations per run")
     p.add_argument("--minutes", type=float, default=0.0,
                    help="wall-clock cap per run and session (0: none)")
@@ -290,13 +291,14 @@ def main(argv: list[str] | None = None) -> int:
         modes = _modes(args.modes)
         ablation_modes = _modes(args.ablation_modes) if args.ablation_modes else modes[:1]
         seeds = parse_seeds(args.seeds)
+        ablation_seeds = parse_seeds(args.ablation_seeds, "--ablation-seeds")
         given = _datasets(args.dataset)
     except ValueError as e:
         p.error(str(e))
     if not entries or not modes:
         p.error("nothing selected (check --only / --groups / --modes)")
     out = Path(args.out).resolve()
-    runs = runs_mod.plan(entries, out, modes, ablation_modes, seeds, args.ablation_seeds)
+    runs = runs_mod.plan(entries, out, modes, ablation_modes, seeds, ablation_seeds)
     table_modes = [m for m in dict.fromkeys([*modes, *ablation_modes,
                                              *(r.mode for r in runs if r.mode != ANY_MODE)])]
     eval_every = args.eval_every or max(1, args.iters // 8)

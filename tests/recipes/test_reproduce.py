@@ -124,6 +124,8 @@ def test_selecting_entries_and_seeds():
     assert REPRODUCE.parse_seeds("1,2") == [1, 2] and REPRODUCE.parse_seeds("2,") == [2]
     with pytest.raises(ValueError):
         REPRODUCE.parse_seeds("0")
+    with pytest.raises(ValueError, match="--ablation-seeds"):
+        REPRODUCE.parse_seeds(",", "--ablation-seeds")
 
 
 # --------------------------------------------------------------------------- runs
@@ -148,6 +150,9 @@ def test_modes_and_seeds_expand_into_run_folders_usi3d_once(tmp_path):
         "liet/intensity/seed1", "liet_no_aa/reflectivity/seed0",
         "liet_no_aa/reflectivity/seed1", "usi3d/any/seed1"]
     assert next(r for r in runs if r.mode == RUNS.ANY_MODE).data_mode == "intensity"
+    # --ablation-seeds also takes the seeds themselves: only those run
+    runs = RUNS.plan(entries, tmp_path, ["intensity"], ["ideal"], [0], [2])
+    assert [r.key for r in runs if r.entry.name == "liet_no_aa"] == ["liet_no_aa/ideal/seed2"]
 
 
 def test_the_train_command_sets_budget_seed_data_and_resume(tmp_path):
