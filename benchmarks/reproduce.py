@@ -56,11 +56,17 @@ from benchmarks._study_runs import ANY_MODE, Entry, merge_overrides  # noqa: E40
 
 # =========================================================================== the table
 #: LIET's LiDAR-path settings (docs/lidar_path.md): the one place to set them. Every
-#: ``liet_anchored*`` entry starts from these (the quick preset's values, given explicitly so
-#: that an entry does not change with the preset).
-ANCHORED: list[str] = ["loss.anchor=100", "loss.aa_masked_statistics=true"]
+#: ``liet_anchored*`` entry starts from these: the anchor and L_AA's statistics over the
+#: observed points, with L_AA from the first iteration. Given explicitly, all four keys, so
+#: that an entry does not change with the preset.
+ANCHORED: list[str] = ["loss.anchor=100", "loss.aa_masked_statistics=true",
+                       "loss.aa_start=0", "loss.aa_ramp=0"]
+#: L_AA off for 250 iterations, then ramped in over 250: with :data:`ANCHORED`, the quick
+#: preset's LiDAR path (``liet_anchored_aa_schedule``; measured on three seeds).
+SCHEDULE: list[str] = ["loss.aa_start=250", "loss.aa_ramp=250"]
 #: The same keys as eq. 9 writes them: every entry of "LIET as in the paper" starts from these.
-PAPER_LIDAR_PATH: list[str] = ["loss.anchor=0", "loss.aa_masked_statistics=false"]
+PAPER_LIDAR_PATH: list[str] = ["loss.anchor=0", "loss.aa_masked_statistics=false",
+                               "loss.aa_start=0", "loss.aa_ramp=0"]
 #: The paper's network and crop sizes (for a GPU: group ``paper_size``, not run by default;
 #: the quick presets' other settings stay, the VGG term included: off).
 PAPER_SIZE: list[str] = ["model.dim=64", "model.style_dim=32", "model.mlp_dim=256",
@@ -128,11 +134,11 @@ ENTRIES: list[Entry] = [
     # anchored LIET with another L_AA form, a schedule for L_AA, or a stronger anchor
     _anchored("liet_anchored_aa_ratio", ["loss.aa_mode=ratio"]),
     _anchored("liet_anchored_aa_flat", ["loss.aa_mode=flat"]),
-    _anchored("liet_anchored_aa_schedule", ["loss.aa_start=250", "loss.aa_ramp=250"]),
+    _anchored("liet_anchored_aa_schedule", SCHEDULE),  # the quick preset's LiDAR path
     _anchored("liet_anchored_anchor300", ["loss.anchor=300"]),
     *(_entry(f"liet_anchored_without_{item.split('=', 1)[0].split('.')[-1]}", "liet",
              _without(item), "anchored_ablations", base="liet_anchored")
-      for item in ANCHORED),
+      for item in ANCHORED if item not in PAPER_LIDAR_PATH),
     # the headline entries at the paper's sizes (a GPU's rows; --groups paper_size)
     _entry("usi3d_paper_size", "usi3d", PAPER_SIZE, "paper_size", seeds=1, base="usi3d"),
     _entry("iid_li_paper_size", "iid_li", PAPER_SIZE, "paper_size", seeds=1, base="iid_li"),

@@ -1,10 +1,11 @@
 # Launch: python recipes/liet.py --config recipes/configs/liet_quick.yaml
 # Demo (make demo): python recipes/liet.py --config recipes/configs/liet_quick.yaml --demo
 # CPU-sized preset of liet.yaml: small networks, 128 x 128 crops, bf16 on one thread, 500 iterations (at most 7
-# minutes) on the embedded synthetic dataset; every other key as in the paper's preset except two LiDAR-path
-# settings chosen from measurements (loss.anchor=100, loss.aa_masked_statistics=true; docs/lidar_path.md):
-# eq. 9 as written inverts the LiDAR-path albedo (white paint black). The paper's objective exactly:
-# loss.anchor=0 loss.aa_masked_statistics=false (recipes/configs/liet.yaml keeps it).
+# minutes) on the embedded synthetic dataset; every other key as in the paper's preset except three LiDAR-path
+# settings chosen from measurements (loss.anchor=100, loss.aa_masked_statistics=true, and L_AA's schedule
+# loss.aa_start=250 loss.aa_ramp=250; docs/lidar_path.md): eq. 9 as written inverts the LiDAR-path albedo
+# (white paint black). The paper's objective exactly: loss.anchor=0 loss.aa_masked_statistics=false
+# loss.aa_start=0 loss.aa_ramp=0 (recipes/configs/liet.yaml keeps it).
 # The VGG term is off (loss.vgg=0): no pretrained VGG-19 can be downloaded here; give
 # loss.vgg=1 loss.vgg_pretrained=true loss.vgg_weights=<file> to turn it on.
 
@@ -88,8 +89,8 @@ loss:                         # term weights by term name (0 removes a term) and
   aa_mode: eq8                # L_AA's form: eq8 (the paper) | ratio | flat (log-ratios of nearby points only)
   aa_radius: 3                # ratio / flat: largest pixel offset of a point pair
   aa_sigma: 0.1               # flat: log-contrast below which x_RL counts as flat
-  aa_start: 0                 # iterations before L_AA is switched on (0: from the start, the paper)
-  aa_ramp: 0                  # iterations of a linear ramp of L_AA's weight after aa_start (0: none)
+  aa_start: 250               # iterations before L_AA is switched on (0: from the start, the paper; 250 keeps a seed's LiDAR-path GAN failure out of x_RI, docs/lidar_path.md)
+  aa_ramp: 250                # iterations of a linear ramp of L_AA's weight after aa_start (0: none, the paper)
   anchor_normalize: true      # the anchor compares instance-normalised maps (over the LiDAR points)
   lidar_gamma: 1.0            # albedo ** lidar_gamma (linear light) where compared with the LiDAR / in L_AA (1: as stored, the paper)
   mask_lidar: true            # L-domain terms only on observed LiDAR pixels (docs/data.md); false: eq. 1 literally

@@ -62,8 +62,9 @@ def test_the_anchored_settings_are_one_list_shared_by_every_anchored_entry():
         if "_without_" in name:  # anchored LIET with exactly one setting as the paper has it
             assert len(changed) == 1 and all(o.split("=", 1)[1] == paper[key(o)] for o in changed), name
         else:  # only an entry named for it changes an anchored setting's value
-            assert {key(o) for o in changed} == (
-                {"loss.anchor"} if name == "liet_anchored_anchor300" else set()), name
+            named = {"liet_anchored_anchor300": {"loss.anchor"},
+                     "liet_anchored_aa_schedule": {"loss.aa_start", "loss.aa_ramp"}}
+            assert {key(o) for o in changed} == named.get(name, set()), name
     cfg = _config("liet", REPRODUCE.STUDY["liet_anchored_anchor300"].overrides)
     assert cfg["loss"]["anchor"] == 300 and cfg["loss"]["aa_masked_statistics"] is True
     cfg = _config("liet", REPRODUCE.STUDY["liet_anchored_aa_schedule"].overrides)
@@ -83,6 +84,13 @@ def test_paper_liet_entries_train_eq_9_and_the_quick_preset_the_anchored_path():
     (less the VGG term, which needs weights this machine cannot download)."""
     quick = _config("liet", [])["loss"]
     assert (quick["anchor"], quick["aa_masked_statistics"]) == (100, True)
+    assert (quick["aa_start"], quick["aa_ramp"]) == (250, 250)
+    # the quick preset's LiDAR path is the schedule entry's; anchored LIET has L_AA from the start
+    schedule = _config("liet", REPRODUCE.STUDY["liet_anchored_aa_schedule"].overrides)["loss"]
+    assert schedule == quick
+    anchored = _config("liet", REPRODUCE.STUDY["liet_anchored"].overrides)["loss"]
+    assert (anchored["aa_start"], anchored["aa_ramp"]) == (0, 0)
+    assert {k for k in quick if quick[k] != anchored[k]} == {"aa_start", "aa_ramp"}
     method = get_method("liet")
     paper = config_to_dict(method.load_config(method.preset_path("paper"), []))["loss"]
     liet = _config("liet", REPRODUCE.STUDY["liet"].overrides)["loss"]
