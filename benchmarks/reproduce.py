@@ -12,7 +12,8 @@ table to edit) on every sensor mode (``data.lidar``) and seed it runs with:
 
 Entries, modes and seeds:
 
-- headline entries (usi3d, iid_li, liet, liet_anchored) run with 3 seeds on ``--modes``
+- headline entries (usi3d, iid_li, liet, liet_anchored and liet_anchored_aa_schedule, the
+  quick preset's LIET) run with 3 seeds on ``--modes``
   (default ``ideal,intensity``: the control and the most realistic sensor); the others
   (ablations) with ``--ablation-seeds`` seeds (default 1) on ``--ablation-modes`` (default:
   the first of ``--modes``). USI3D ignores the LiDAR: it is trained once per seed (folder
@@ -113,6 +114,9 @@ ENTRIES: list[Entry] = [
     _entry("iid_li", "iid_li", headline=True, seeds=HEADLINE_SEEDS),  # IID-LI** (with smoothness)
     _paper_liet("liet", [], "table1", headline=True, seeds=HEADLINE_SEEDS),  # LIET** (no smoothness)
     _entry("liet_anchored", "liet", ANCHORED, headline=True, seeds=HEADLINE_SEEDS, base="liet"),
+    # ... and with L_AA's schedule too: the quick preset's LIET
+    _entry("liet_anchored_aa_schedule", "liet", [*ANCHORED, *SCHEDULE], headline=True,
+           seeds=HEADLINE_SEEDS, base="liet_anchored"),
     # IID-LI's intensity-consistency term, raw and instance-normalised
     _entry("iid_li_ic_norm", "iid_li", ["loss.ic_normalize=true"], "iid_li_ic", base="iid_li"),
     _entry("iid_li_no_ic", "iid_li", ["loss.ic=0"], "iid_li_ic", base="iid_li"),
@@ -131,10 +135,9 @@ ENTRIES: list[Entry] = [
     _anchored("liet_anchored_no_gray", ["loss.grayscale=false"]),
     _anchored("liet_anchored_no_ilc", ["loss.ilc=false"]),
     _anchored("liet_anchored_smooth", ["loss.smooth=1"]),
-    # anchored LIET with another L_AA form, a schedule for L_AA, or a stronger anchor
+    # anchored LIET with another L_AA form or a stronger anchor
     _anchored("liet_anchored_aa_ratio", ["loss.aa_mode=ratio"]),
     _anchored("liet_anchored_aa_flat", ["loss.aa_mode=flat"]),
-    _anchored("liet_anchored_aa_schedule", SCHEDULE),  # the quick preset's LiDAR path
     _anchored("liet_anchored_anchor300", ["loss.anchor=300"]),
     *(_entry(f"liet_anchored_without_{item.split('=', 1)[0].split('.')[-1]}", "liet",
              _without(item), "anchored_ablations", base="liet_anchored")
@@ -159,6 +162,12 @@ CHECKS: list[Check] = [
     Check("anchored LIET beats USI3D on shadow leakage", "liet_anchored", "usi3d",
           "shadow_leakage", "closer_to_1"),
     Check("anchored LIET beats USI3D on balanced WHDR", "liet_anchored", "usi3d", "balanced/whdr"),
+    Check("LIET of the quick preset beats USI3D on shadow-edge WHDR", "liet_anchored_aa_schedule",
+          "usi3d", SHADOW_EDGE),
+    Check("LIET of the quick preset beats USI3D on shadow leakage", "liet_anchored_aa_schedule",
+          "usi3d", "shadow_leakage", "closer_to_1"),
+    Check("LIET of the quick preset beats USI3D on balanced WHDR", "liet_anchored_aa_schedule",
+          "usi3d", "balanced/whdr"),
     Check("removing L_AA makes anchored LIET worse", "liet_anchored", "liet_anchored_no_aa",
           "balanced/whdr"),
     Check("removing L_AA makes anchored LIET worse", "liet_anchored", "liet_anchored_no_aa",

@@ -108,7 +108,8 @@ def test_the_ablations_switch_what_the_tables_name():
     assert liet["loss"]["ilc"] and liet["loss"]["instance_norm"] and liet["loss"]["grayscale"]
     assert _config("usi3d", [])["loss"]["smooth"] > 0
     assert _config("iid_li", [])["loss"]["smooth"] > 0
-    assert REPRODUCE.HEADLINE == ("usi3d", "iid_li", "liet", "liet_anchored")
+    assert REPRODUCE.HEADLINE == ("usi3d", "iid_li", "liet", "liet_anchored",
+                                  "liet_anchored_aa_schedule")
     assert all(REPRODUCE.STUDY[n].seeds == 3 for n in REPRODUCE.HEADLINE)
     for name in ("liet_no_aa", "liet_no_in", "liet_no_gray", "liet_no_ilc", "liet_smooth",
                  "usi3d_no_smooth", "iid_li_no_smooth", "iid_li_no_ic"):
