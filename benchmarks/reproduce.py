@@ -251,7 +251,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="iterations between test evaluations (0: iters // 8)")
     p.add_argument("--jobs", type=int, default=2, help="runs trained side by side")
     p.add_argument("--threads", type=int, default=0,
-                   help="torch threads per run (0: cpu_count // jobs, at least 1)")
+                   help="torch threads per run, and of the scoring (0: cpu_count // jobs per "
+                        "run, at least 1; torch's default for the scoring)")
     p.add_argument("--dataset", action="append", default=[], metavar="MODE=DIR",
                    help="the dataset of a mode (default: the embedded dataset of that mode, "
                    "generated on first use)")
@@ -366,6 +367,13 @@ def main(argv: list[str] | None = None) -> int:
 
     from liet.runtime import resolve_device
 
+    if args.threads:
+        # The driver scores with --threads threads too. Beside other runs a larger team
+        # waits for its preempted thread at every op: evaluate_model of one study checkpoint
+        # took 262 s on two threads and 62 s on one, beside two one-thread training runs.
+        import torch
+
+        torch.set_num_threads(args.threads)
     device = str(resolve_device(args.eval_device))
     digests = {m: {"scenes": scores_mod.scene_digest(root), "lidar": scores_mod.lidar_digest(root)}
                for m, root in roots.items()}

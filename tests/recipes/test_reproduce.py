@@ -15,6 +15,7 @@ import math
 import os
 
 import pytest
+import torch
 
 from benchmarks import _study_report as REPORT
 from benchmarks import _study_runs as RUNS
@@ -379,7 +380,10 @@ def test_the_driver_trains_scores_and_reports_end_to_end(judged_data, tmp_path, 
     # a rerun reuses every run and every cached score
     stamps = {k: (out / "runs" / k / "eval_test.json").stat().st_mtime_ns for k in keys}
     capsys.readouterr()
-    assert REPRODUCE.main([*argv, "--no-pictures"]) == 0
+    threads: list[int] = []  # ... and scores with --threads threads (torch's own left alone)
+    monkeypatch.setattr(torch, "set_num_threads", threads.append)
+    assert REPRODUCE.main([*argv, "--no-pictures", "--threads", "1"]) == 0
+    assert threads == [1]
     printed = capsys.readouterr().out
     assert printed.count("finished before: reusing it") == 4 and "[score]" not in printed
     assert stamps == {k: (out / "runs" / k / "eval_test.json").stat().st_mtime_ns for k in keys}
