@@ -11,8 +11,10 @@ A run folder holds the recipe's output (``config.yaml``, ``log.jsonl``, ``checkp
 plus what the driver writes:
 
 - ``STUDY.json``: the entry, the settings that define the run and their fingerprint
-  (:func:`fingerprint`); a finished run whose fingerprint no longer matches its entry is
-  *stale* and is never reused silently;
+  (:func:`fingerprint`). A run whose recorded ``config.yaml`` differs from what its entry
+  resolves to now (the preset and the entry's overrides: :func:`recorded_differences`), or
+  without a ``config.yaml`` whose fingerprint no longer matches, is *stale* and is never
+  reused silently;
 - ``train.log``: the recipe's output;
 - ``sessions.jsonl``: one record per training session (a resumed run has several): wall
   seconds, exit code, steps reached, threads, parallel jobs, load average at start and end;
@@ -37,6 +39,7 @@ import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 __all__ = [
     "ANY_MODE",
@@ -217,6 +220,44 @@ def _read_json(path: Path) -> dict:
         return {}
 
 
+def _flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in tree.items():
+        if isinstance(value, Mapping):
+            out.update(_flatten(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def recorded_differences(run: Run, extra: Sequence[str]) -> list[str] | None:
+    """The settings (dotted keys) in which the run's own ``config.yaml`` differs from what
+    its entry resolves to now: the method's preset with the entry's overrides and ``extra``.
+
+    Run-control keys are left out, and so are keys the run does not record (added to the
+    configs since) unless the entry sets them. ``None``: no readable ``config.yaml``.
+    """
+    import yaml
+
+    from liet.train.config import config_to_dict, parse_overrides
+    from liet.train.methods import get_method
+
+    try:
+        recorded = yaml.safe_load((run.run_dir / "config.yaml").read_text())
+    except (OSError, yaml.YAMLError):
+        return None
+    if not isinstance(recorded, Mapping):
+        return None
+    settings = run_settings(run.entry, extra)
+    method = get_method(run.entry.method)
+    wanted = _flatten(config_to_dict(method.load_config(method.preset_path(run.entry.preset),
+                                                        settings)))
+    have = _flatten(recorded)
+    explicit = set(parse_overrides(settings))
+    return sorted(k for k, v in wanted.items() if k not in RUN_CONTROL_KEYS and (
+        (k in have and have[k] != v) or (k not in have and k in explicit)))
+
+
 def run_status(run: Run, iters: int, minutes: float | None, extra: Sequence[str]) -> str:
     """What the driver does with ``run``:
 
@@ -225,13 +266,19 @@ def run_status(run: Run, iters: int, minutes: float | None, extra: Sequence[str]
       smaller wall-clock cap): resumed to the new budget;
     - ``"resume"``: interrupted (a checkpoint, no ``DONE``): resumed;
     - ``"new"``: nothing yet;
-    - ``"stale"``: trained with other settings than the entry's now (fingerprint).
+    - ``"stale"``: trained with other settings than the entry's now: the run's own
+      ``config.yaml`` against what the entry resolves to now
+      (:func:`recorded_differences`), so that a preset's change is seen and a setting
+      merely written out is not; without a ``config.yaml``, the stored fingerprint.
     """
-    want = fingerprint(run.entry, extra)
     study = _read_json(run.run_dir / "STUDY.json")
     done = read_done(run.run_dir)
-    have = (done or {}).get("fingerprint") or study.get("fingerprint")
-    if have is not None and have != want:
+    differences = recorded_differences(run, extra)
+    if differences is None:
+        have = (done or {}).get("fingerprint") or study.get("fingerprint")
+        if have is not None and have != fingerprint(run.entry, extra):
+            return "stale"
+    elif differences:
         return "stale"
     if done is not None:
         steps = done.get("steps") or 0

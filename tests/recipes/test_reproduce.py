@@ -16,6 +16,7 @@ import os
 
 import pytest
 import torch
+import yaml
 
 from benchmarks import _study_report as REPORT
 from benchmarks import _study_runs as RUNS
@@ -207,6 +208,42 @@ def test_run_status_new_resume_done_extend_stale(tmp_path):
     moved = RUNS.set_aside(run)
     assert moved.name.startswith("run.stale-") and (moved / "DONE").is_file()
     assert RUNS.run_status(run, 100, None, extra) == "new"
+
+
+def test_run_status_compares_the_runs_own_config_with_the_entry_now(tmp_path):
+    entry = REPRODUCE.STUDY["liet_no_aa"]
+    run = RUNS.Run(entry, "ideal", 0, tmp_path / "run", "ideal")
+    extra = ["model.dim=8"]
+    run.run_dir.mkdir()
+    old = {"steps": 100, "iters": 100, "fingerprint": "0123456789ab"}  # written differently
+    (run.run_dir / "DONE").write_text(json.dumps(old))
+    assert RUNS.run_status(run, 100, None, extra) == "stale", "no config.yaml: the fingerprint"
+    recorded = _config(entry.method, [*entry.overrides, *extra, "iters=100", "seed=0",
+                                      "data.lidar=ideal", f"run_dir={run.run_dir}"])
+
+    def record(tree: dict) -> None:
+        (run.run_dir / "config.yaml").write_text(yaml.safe_dump(tree))
+
+    record(recorded)
+    assert RUNS.recorded_differences(run, extra) == []
+    assert RUNS.run_status(run, 100, None, extra) == "done", "the same settings, written out"
+    assert RUNS.run_status(run, 100, None, [*extra, "threads=3", "eval_every=7"]) == "done"
+    assert RUNS.recorded_differences(run, ["model.dim=16"]) == ["model.dim"]
+    assert RUNS.run_status(run, 100, None, ["model.dim=16"]) == "stale"
+    # the preset changed under an entry that does not pin the key: seen
+    follows = dataclasses.replace(entry, overrides=("loss.aa=0",))
+    follows_run = RUNS.Run(follows, "ideal", 0, run.run_dir, "ideal")
+    assert {"loss.aa_start", "loss.anchor"} <= set(RUNS.recorded_differences(follows_run, extra))
+    assert RUNS.run_status(follows_run, 100, None, extra) == "stale"
+    # a key added to the configs since the run: ignored, unless the entry sets it
+    newer = json.loads(json.dumps(recorded))
+    del newer["loss"]["lidar_gamma"]
+    record(newer)
+    assert RUNS.run_status(run, 100, None, extra) == "done"
+    del newer["loss"]["aa"]  # liet_no_aa sets loss.aa=0
+    record(newer)
+    assert RUNS.recorded_differences(run, extra) == ["loss.aa"]
+    assert RUNS.run_status(run, 100, None, extra) == "stale"
 
 
 # --------------------------------------------------------------------------- numbers
