@@ -18,7 +18,9 @@ plus what the driver writes:
 - ``train.log``: the recipe's output;
 - ``sessions.jsonl``: one record per training session (a resumed run has several): wall
   seconds, exit code, steps reached, threads, parallel jobs, load average at start and end;
-- ``DONE``: the run is finished: the sessions' total seconds, steps, iterations asked for,
+- ``DONE``: the run is finished: its training seconds (:func:`train_seconds`: the recipe's
+  own clock in its last checkpoint, which survives a killed driver; else the sessions'
+  total), the sessions' total seconds, steps, iterations asked for,
   threads, parallel jobs, load averages at the start of the first and the end of the last
   session, device and machine.
 """
@@ -317,6 +319,20 @@ def last_step(run_dir: Path) -> int | None:
     return step
 
 
+def train_seconds(run_dir: Path) -> float | None:
+    """The wall seconds the recipe's training loop took to reach its last checkpoint, summed
+    over its sessions (``train_seconds`` of ``checkpoints/resume.pt``); ``None`` for a
+    checkpoint written before the recipes kept that clock, or no checkpoint."""
+    from liet.train.checkpoint import CHECKPOINT_DIR, RESUME_FILE, load_resume_state
+
+    path = run_dir / CHECKPOINT_DIR / RESUME_FILE
+    try:
+        seconds = load_resume_state(path).get("train_seconds")
+    except (FileNotFoundError, RuntimeError):
+        return None
+    return None if seconds is None else round(float(seconds), 1)
+
+
 def _load() -> list[float] | None:
     try:
         return [round(x, 2) for x in os.getloadavg()]
@@ -355,8 +371,13 @@ def _finish(run: Run, session: dict, iters: int, minutes: float | None,
         return None
     sessions = [json.loads(line) for line in
                 (run.run_dir / "sessions.jsonl").read_text().splitlines() if line.strip()]
+    session_seconds = round(sum(s.get("seconds", 0.0) for s in sessions), 1)
+    clock = train_seconds(run.run_dir)
     done = {
-        "seconds": round(sum(s.get("seconds", 0.0) for s in sessions), 1),
+        # a session whose driver was killed left no record: the recipe's clock still has it
+        "seconds": session_seconds if clock is None else clock,
+        "seconds_source": "sessions" if clock is None else "checkpoint",
+        "session_seconds": session_seconds,
         "steps": session["steps"],
         "iters": iters,
         "max_train_minutes": minutes or None,

@@ -240,6 +240,10 @@ class GANTrainer:
         self.model_name = method.model
         self.env = DistEnv()
         self.step = 0
+        #: wall seconds the training loop has taken to reach :attr:`step`, over every session
+        #: of the run (checkpointed, restored on resume; work lost to a kill is not counted)
+        self.train_seconds = 0.0
+        self._clock_start: tuple[float, float] | None = None  # (perf_counter, train_seconds)
         self.run_dir: Path | None = None
         self.logger: RunLogger | None = None
         self.last_checkpoint: Path | None = None
@@ -425,6 +429,7 @@ class GANTrainer:
         self.sched_g.load_state_dict(state["sched_g"])
         self.sched_d.load_state_dict(state["sched_d"])
         self.step = int(state["step"])
+        self.train_seconds = float(state.get("train_seconds", 0.0))  # older files: unknown
         rng = state.get("rng") or []
         if len(rng) == self.env.world_size:
             restore_rng_state(rng[self.env.rank])
@@ -579,6 +584,21 @@ class GANTrainer:
     def _train_loop(self, cfg: TrainConfig, env: DistEnv) -> None:
         assert self.logger is not None
         t0, n0 = time.perf_counter(), self.step
+        self._clock_start = (t0, self.train_seconds)
+        try:
+            self._steps(cfg, env, t0, n0)
+        finally:
+            self._tick()
+            self._clock_start = None
+
+    def _tick(self) -> None:
+        """Bring :attr:`train_seconds` up to now (inside the loop)."""
+        if self._clock_start is not None:
+            t0, seconds0 = self._clock_start
+            self.train_seconds = seconds0 + time.perf_counter() - t0
+
+    def _steps(self, cfg: TrainConfig, env: DistEnv, t0: float, n0: int) -> None:
+        assert self.logger is not None
         for batch in self.loader:
             if self.step >= cfg.iters:
                 break
@@ -597,6 +617,8 @@ class GANTrainer:
             # checkpoint redoes the whole step, one killed after it has all of it
             if self._due(cfg.log_every, last):
                 values["time/it_s"] = (time.perf_counter() - t0) / max(1, self.step - n0)
+                self._tick()
+                values["time/train_s"] = self.train_seconds
                 values.update({f"diag/{k}": v for k, v in self.objective.step_diagnostics().items()})
                 self._watch_rank_corr(values.get("diag/rank_corr"))
                 self._watch_discriminators(values)
@@ -738,6 +760,7 @@ class GANTrainer:
         """Write ``model.safetensors`` and ``resume.pt`` (rank 0; every rank must call it)."""
         assert self.run_dir is not None
         rng = gather_objects(self.env, capture_rng_state())
+        self._tick()
         path: Path | None = None
         if self.env.is_main:
             ckpt = self.run_dir / CHECKPOINT_DIR
@@ -746,6 +769,7 @@ class GANTrainer:
             state = {
                 "recipe": self.recipe,
                 "step": self.step,
+                "train_seconds": round(self.train_seconds, 3),
                 "epoch": epoch,
                 "position": position,
                 "world_size": self.env.world_size,

@@ -97,6 +97,26 @@ def test_exact_resume(name, tiny_data, tmp_path, monkeypatch):
     assert all(torch.allclose(a[k], b[k], atol=1e-6) for k in a)
 
 
+def test_the_training_clock_is_checkpointed_and_adds_up_over_sessions(tiny_data, tmp_path):
+    """``train_seconds`` in ``resume.pt`` (and ``time/train_s`` in the log) is the loop's own
+    wall time to the checkpointed step, carried across a resume: it never exceeds the
+    sessions' wall time, grows in the second session, and the log's clock only rises."""
+    run_dir = tmp_path / "run"
+    t0 = time.perf_counter()
+    assert run("usi3d", tiny_data, run_dir, iters=2, save_every=1) == 0
+    wall_1 = time.perf_counter() - t0
+    resume = run_dir / "checkpoints/resume.pt"
+    first = torch.load(resume, weights_only=True)["train_seconds"]
+    assert 0 < first < wall_1
+    t0 = time.perf_counter()
+    assert run("usi3d", tiny_data, run_dir, iters=4, save_every=1, resume="auto") == 0
+    wall_2 = time.perf_counter() - t0
+    final = torch.load(resume, weights_only=True)["train_seconds"]
+    assert first < final < first + wall_2
+    clock = [r["time/train_s"] for r in read_log(run_dir / "log.jsonl") if "time/train_s" in r]
+    assert len(clock) == 4 and clock == sorted(clock) and clock[-1] <= final
+
+
 def test_nan_stops_naming_the_term_and_keeps_the_checkpoint(tiny_data, tmp_path, monkeypatch):
     from liet.losses import PhysicalLoss
 

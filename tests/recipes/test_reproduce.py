@@ -390,6 +390,9 @@ def test_the_driver_trains_scores_and_reports_end_to_end(judged_data, tmp_path, 
         assert done["steps"] == 2 and done["iters"] == 2 and done["threads"] >= 1
         assert done["parallel_jobs"] == 2 and done["sessions"] == 1 and done["device"] == "cpu"
         assert done["seconds"] > 0 and len(done["load_start"]) == 3
+        # the recipe's own clock, which a killed driver cannot lose, within the session's time
+        assert done["seconds_source"] == "checkpoint"
+        assert done["seconds"] <= done["session_seconds"]
         assert done["fingerprint"] == json.loads((run_dir / "STUDY.json").read_text())[
             "fingerprint"]
         scores = json.loads((run_dir / "eval_test.json").read_text())["results"]
@@ -473,6 +476,7 @@ def test_the_queue_records_sessions_failures_and_passes_one_interrupt_on(tmp_pat
     assert [s["exit"] for s in sessions["liet_no_in"]] == [130]
     done = RUNS.read_done(tmp_path / "liet")
     assert done["steps"] == 7 and done["sessions"] == 1 and done["parallel_jobs"] == 3
+    assert done["seconds_source"] == "sessions"  # no checkpoint: the sessions' wall time
     assert done["fingerprint"] == RUNS.fingerprint(REPRODUCE.STUDY["liet"], [])
     assert RUNS.read_done(tmp_path / "liet_no_aa") is None
     assert RUNS.read_done(tmp_path / "liet_no_in") is None
