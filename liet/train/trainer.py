@@ -241,9 +241,10 @@ class GANTrainer:
         self.env = DistEnv()
         self.step = 0
         #: wall seconds the training loop has taken to reach :attr:`step`, over every session
-        #: of the run (checkpointed, restored on resume; work lost to a kill is not counted)
-        self.train_seconds = 0.0
-        self._clock_start: tuple[float, float] | None = None  # (perf_counter, train_seconds)
+        #: of the run (checkpointed, restored on resume; work lost to a kill is not counted);
+        #: ``None`` once resumed from a file written before the recipes kept this clock
+        self.train_seconds: float | None = 0.0
+        self._clock_start: tuple[float, float | None] | None = None  # (perf_counter, seconds)
         self.run_dir: Path | None = None
         self.logger: RunLogger | None = None
         self.last_checkpoint: Path | None = None
@@ -429,7 +430,8 @@ class GANTrainer:
         self.sched_g.load_state_dict(state["sched_g"])
         self.sched_d.load_state_dict(state["sched_d"])
         self.step = int(state["step"])
-        self.train_seconds = float(state.get("train_seconds", 0.0))  # older files: unknown
+        seconds = state.get("train_seconds")  # older files: unknown, and it stays unknown
+        self.train_seconds = None if seconds is None else float(seconds)
         rng = state.get("rng") or []
         if len(rng) == self.env.world_size:
             restore_rng_state(rng[self.env.rank])
@@ -592,8 +594,9 @@ class GANTrainer:
             self._clock_start = None
 
     def _tick(self) -> None:
-        """Bring :attr:`train_seconds` up to now (inside the loop)."""
-        if self._clock_start is not None:
+        """Bring :attr:`train_seconds` up to now (inside the loop; an unknown clock stays
+        unknown)."""
+        if self._clock_start is not None and self._clock_start[1] is not None:
             t0, seconds0 = self._clock_start
             self.train_seconds = seconds0 + time.perf_counter() - t0
 
@@ -618,7 +621,8 @@ class GANTrainer:
             if self._due(cfg.log_every, last):
                 values["time/it_s"] = (time.perf_counter() - t0) / max(1, self.step - n0)
                 self._tick()
-                values["time/train_s"] = self.train_seconds
+                if self.train_seconds is not None:
+                    values["time/train_s"] = self.train_seconds
                 values.update({f"diag/{k}": v for k, v in self.objective.step_diagnostics().items()})
                 self._watch_rank_corr(values.get("diag/rank_corr"))
                 self._watch_discriminators(values)
@@ -769,7 +773,7 @@ class GANTrainer:
             state = {
                 "recipe": self.recipe,
                 "step": self.step,
-                "train_seconds": round(self.train_seconds, 3),
+                "train_seconds": None if self.train_seconds is None else round(self.train_seconds, 3),
                 "epoch": epoch,
                 "position": position,
                 "world_size": self.env.world_size,

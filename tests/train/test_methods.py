@@ -134,10 +134,13 @@ def test_resume_files_of_older_versions_still_resume(tiny_data, tmp_path):
     path = run_dir / "checkpoints/resume.pt"
     state = torch.load(path, weights_only=True)
     del state["model_config"]["densifier"]
+    del state["train_seconds"]  # ... and before the recipes kept their training clock
     torch.save(state, path)
     assert main("usi3d", tiny_overrides(tiny_data, run_dir, 2, resume="auto")) == 0
     assert [r["step"] for r in read_log(run_dir / "log.jsonl")] == [1, 2]
     state = torch.load(path, weights_only=True)
+    # the first session's time is unknown: the clock stays unknown instead of restarting at 0
+    assert state["train_seconds"] is None and "time/train_s" not in read_log(run_dir / "log.jsonl")[-1]
     state["model_config"]["dim"] = 16  # another model config is refused, naming both
     torch.save(state, path)
     cfg = get_method("usi3d").load_config(overrides=tiny_overrides(tiny_data, run_dir, 3, resume="auto"))
