@@ -222,10 +222,17 @@ class RealStep:
             extra = "".join(f", {k}={v}" for k, v in method.benchmark_loss.items())
         else:  # an older tree (LIET_BENCH_SRC before the method registry)
             import liet
+            from liet.models.config import ModelConfig
             from liet.train import TrainConfig
 
+            known = {f.name for f in dataclasses.fields(ModelConfig)}
+            skipped = sorted(set(model_overrides) - known)
+            if skipped:  # newer keys (the preset's part names, at their defaults there)
+                print(f"[bench] this tree's ModelConfig has no {', '.join(skipped)}: skipped",
+                      file=sys.stderr)
             cfg = TrainConfig(precision=precision, channels_last=channels_last, device=device,
-                              model=dict(model_overrides), progress=False, optim=optim)
+                              model={k: v for k, v in model_overrides.items() if k in known},
+                              progress=False, optim=optim)
             cfg.loss = loss_cfg  # type: ignore[attr-defined]
             tr = GANTrainer(cfg, recipe=recipe, model_name=recipe, make_objective=make_objective)
             tr.env = DistEnv(device=dev)
@@ -545,6 +552,11 @@ def _worker_env(a: argparse.Namespace, src: str | None) -> dict[str, str]:
     # src / LIET_BENCH_SRC: another source tree to benchmark (an A/B comparison), else this one
     src = src if src is not None else os.environ.get("LIET_BENCH_SRC")
     env["PYTHONPATH"] = os.pathsep.join(p for p in (src, str(REPO), env.get("PYTHONPATH")) if p)
+    preload = getattr(a, "after_preload", None)
+    if preload and (src is None or Path(src).resolve() == REPO):  # what make demo / reproduce run
+        if not Path(preload).is_file():
+            raise SystemExit(f"bench.py: --after-preload {preload}: no such file")
+        env["LD_PRELOAD"] = preload
     return env
 
 
@@ -781,9 +793,12 @@ def paper_sweep() -> list[tuple[str, int, str, bool]]:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    from liet.train.methods import list_methods
-
-    p.add_argument("--recipe", default="usi3d", choices=list_methods(),
+    if _has_method_registry():
+        from liet.train.methods import list_methods
+        methods = list_methods()
+    else:  # a worker on an older benchmarked tree
+        methods = ["usi3d", "iid_li", "liet"]
+    p.add_argument("--recipe", default="usi3d", choices=methods,
                    help="a registered training method (liet.train.methods)")
     p.add_argument("--crop", type=int, default=128)
     p.add_argument("--dtype", default="fp32", choices=("fp32", "bf16"))
@@ -835,6 +850,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="with --compare-src: measure each configuration this many times")
     p.add_argument("--no-side-by-side", action="store_true",
                    help="with --compare-src: one-thread runs one after the other, too")
+    p.add_argument("--after-preload", metavar="LIB", default=None,
+                   help="with --compare-src: preload LIB (e.g. tcmalloc, as make demo and make "
+                        "reproduce do) in this checkout's workers only")
     p.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     p.add_argument("--compare", nargs=2, type=Path, metavar=("BEFORE.json", "AFTER.json"),
                    help="print a markdown table comparing two --sweep --out files")
@@ -873,6 +891,7 @@ def main(argv: list[str] | None = None) -> int:
     if before_src:
         obj["before"] = {"src": before_src, "results": before_results}
         obj["after_src"] = str(REPO)
+        obj["after_preload"] = a.after_preload
     if not a.sweep and not before_src:
         obj = {"machine": machine_info(), **results[0]}
     if a.out:
