@@ -37,3 +37,22 @@ def another_method():
 def test_a_new_method_joins_both_sweeps(another_method):
     assert "_another" in [c["recipe"] for c in BENCH.quick_preset_configs()]
     assert ("_another", 128, "bf16", True) in BENCH.paper_sweep()
+
+
+def test_after_preload_reaches_this_checkouts_workers_only(tmp_path, monkeypatch):
+    """``--after-preload LIB``: the after tree's workers run with LIB preloaded (as make demo
+    and make reproduce run), the before tree's keep the environment's allocator."""
+    import argparse
+
+    monkeypatch.delenv("LD_PRELOAD", raising=False)
+    lib = tmp_path / "libcaching_malloc.so"
+    lib.write_bytes(b"")
+    a = argparse.Namespace(omp_wait_policy="auto", threads=1, after_preload=str(lib))
+    assert BENCH._worker_env(a, None)["LD_PRELOAD"] == str(lib)
+    assert BENCH._worker_env(a, str(BENCH.REPO))["LD_PRELOAD"] == str(lib)
+    assert "LD_PRELOAD" not in BENCH._worker_env(a, str(tmp_path))  # another tree: the before side
+    a.after_preload = None
+    assert "LD_PRELOAD" not in BENCH._worker_env(a, None)
+    a.after_preload = str(tmp_path / "missing.so")
+    with pytest.raises(SystemExit, match="missing.so"):
+        BENCH._worker_env(a, None)
