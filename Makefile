@@ -25,8 +25,11 @@ test: $(STAMP)
 	HF_HUB_OFFLINE=1 $(PY) -m pytest -q tests
 	HF_HUB_OFFLINE=1 $(PY) -m pytest -q --doctest-modules liet
 
+# The demo runs alone: every core (threads=0; the preset's one thread is for two runs side by
+# side). On an AVX2-only CPU (fp32) two threads take a quick LIET iteration from 1.45 s to
+# 0.99 s; with native bf16 from 0.83 to 0.79 s (benchmarks/RESULTS.md).
 demo: $(STAMP)
-	$(RUN) recipes/liet.py --config recipes/configs/liet_quick.yaml --demo
+	$(RUN) recipes/liet.py --config recipes/configs/liet_quick.yaml --demo threads=0
 
 # The study (benchmarks/reproduce.py): e.g. make reproduce REPRODUCE_ARGS="--dry-run"
 reproduce: $(STAMP)

@@ -340,17 +340,40 @@ def _load() -> list[float] | None:
         return None
 
 
+def _cpu_model() -> str | None:
+    """The CPU's model name (``/proc/cpuinfo``; ``None`` where there is none)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or None
+
+
 def machine() -> dict:
     """Where the runs train: host, CPU count and the CUDA device if any."""
-    info = {"host": platform.node(), "cpus": os.cpu_count(), "platform": platform.platform()}
+    info = {"host": platform.node(), "cpus": os.cpu_count(), "platform": platform.platform(),
+            "cpu": _cpu_model()}
     try:
         import torch
+
+        info["cpu_capability"] = torch.backends.cpu.get_cpu_capability()  # AVX2, AVX512, ...
 
         if torch.cuda.is_available():
             info["gpu"] = torch.cuda.get_device_name(0)
     except Exception:  # noqa: BLE001 - a broken CUDA set-up only leaves the GPU unnamed
         pass
     return info
+
+
+def _precision_of(run_dir: Path) -> str | None:
+    """The precision the recipe reported (``... | precision <p> ...``: ``auto`` resolved)."""
+    log = run_dir / "train.log"
+    if not log.is_file():
+        return None
+    found = re.findall(r"\| precision (\S+)", log.read_text(errors="replace"))
+    return found[-1] if found else None
 
 
 def _device_of(run_dir: Path) -> str | None:
@@ -387,6 +410,7 @@ def _finish(run: Run, session: dict, iters: int, minutes: float | None,
         "load_end": session.get("load_end"),
         "sessions": len(sessions),
         "device": _device_of(run.run_dir),
+        "precision": _precision_of(run.run_dir),
         "machine": info,
         "entry": run.entry.name,
         "mode": run.mode,

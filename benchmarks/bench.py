@@ -685,9 +685,17 @@ def run_compare(a: argparse.Namespace, before_src: str) -> tuple[dict, dict]:
     return before, after
 
 
-def quick_preset_configs() -> list[dict]:
+def _resolved_dtype(precision: str, device: str) -> str:
+    """``fp32`` / ``bf16`` as given; ``auto`` as :func:`liet.runtime.resolve_precision`
+    resolves it on ``device``."""
+    from liet.runtime import resolve_device, resolve_precision
+
+    return precision if precision != "auto" else resolve_precision("auto", resolve_device(device))
+
+
+def quick_preset_configs(device: str = "cpu") -> list[dict]:
     """The quick presets as benchmark settings (``recipes/configs/<recipe>_quick.yaml``:
-    model, loss, crop, precision, channels_last, threads)."""
+    model, loss, crop, precision (``auto`` resolved on ``device``), channels_last, threads)."""
     sys.path.insert(0, str(HERE))
     import yaml
 
@@ -700,7 +708,7 @@ def quick_preset_configs() -> list[dict]:
             continue
         cfg = yaml.safe_load(method.preset_path("quick").read_text())
         out.append({"recipe": recipe, "crop": int(cfg["data"]["crop"]),
-                    "dtype": "bf16" if cfg.get("precision") == "bf16" else "fp32",
+                    "dtype": _resolved_dtype(str(cfg.get("precision", "fp32")), device),
                     "channels_last": bool(cfg.get("channels_last")),
                     "threads": int(cfg.get("threads", 0)), "model": json.dumps(cfg.get("model") or {}),
                     "preset_loss": True, "batch_size": int(cfg["data"].get("batch_size", 1))})
@@ -801,7 +809,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--recipe", default="usi3d", choices=methods,
                    help="a registered training method (liet.train.methods)")
     p.add_argument("--crop", type=int, default=128)
-    p.add_argument("--dtype", default="fp32", choices=("fp32", "bf16"))
+    p.add_argument("--dtype", default="fp32", choices=("auto", "fp32", "bf16"),
+                   help="auto: bf16 where the device computes it natively, else fp32 "
+                        "(liet.runtime.resolve_precision); the results name the one run")
     p.add_argument("--channels-last", action="store_true")
     p.add_argument("--device", default="cpu")
     p.add_argument("--iters", type=int, default=5, help="timed training iterations")
@@ -864,8 +874,9 @@ def main(argv: list[str] | None = None) -> int:
     if a.worker:
         worker(a)
         return 0
+    a.dtype = _resolved_dtype(a.dtype, a.device)  # workers of older trees know no "auto"
     if a.sweep == "quick":
-        configs = quick_preset_configs()
+        configs = quick_preset_configs(a.device)
         if not a.infer:
             a.no_infer = True
     elif a.sweep == "paper":

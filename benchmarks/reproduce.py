@@ -474,15 +474,21 @@ def _machine_notes(scores: dict) -> list[str]:
         t = r.get("train") or {}
         m = t.get("machine") or {}
         h = hosts.setdefault(m.get("host", "?"), {"cpus": m.get("cpus"), "gpu": m.get("gpu"),
-                                                  "load": [], "runs": 0})
+                                                  "cpu": m.get("cpu"), "load": [], "runs": 0,
+                                                  "precision": {}})
         h["runs"] += 1
+        p = t.get("precision") or "not recorded"
+        h["precision"][p] = h["precision"].get(p, 0) + 1
         h["load"] += [x[0] for x in (t.get("load_start"), t.get("load_end")) if x]
     notes = []
     for host, h in hosts.items():
         load = (f"; 1-min load average {min(h['load']):.1f}-{max(h['load']):.1f} at the runs' "
                 "starts and ends" if h["load"] else "")
         gpu = f", {h['gpu']}" if h["gpu"] else ""
-        notes.append(f"Machine `{host}` ({h['cpus']} CPUs{gpu}): {h['runs']} runs{load}.")
+        cpu = f" {h['cpu']}," if h["cpu"] else ""
+        prec = ", ".join(f"{n} {p}" for p, n in sorted(h["precision"].items()))
+        notes.append(f"Machine `{host}` ({cpu} {h['cpus']} CPUs{gpu}): {h['runs']} runs "
+                     f"(precision: {prec}){load}.".replace("( ", "("))
     return notes
 
 

@@ -5,6 +5,11 @@ Training (:mod:`liet.train`), evaluation (:mod:`liet.eval`) and inference
 command line; this module turns them into a :class:`torch.device` and an autocast
 context, the same way everywhere.
 
+``precision="auto"`` is bf16 where the device computes it natively and fp32 elsewhere:
+on a CPU whose oneDNN has no bf16 kernels (AVX2-only x86, e.g. AMD EPYC before Zen 4)
+bf16 autocast is emulated and a quick-preset iteration takes ~10x as long as in fp32
+(benchmarks/RESULTS.md), so asking for bf16 there explicitly prints a one-time notice.
+
 Example:
     >>> import torch
     >>> resolve_device("cpu")
@@ -13,18 +18,26 @@ Example:
     ...     y = torch.nn.functional.linear(torch.rand(2, 4), torch.rand(3, 4))
     >>> y.dtype
     torch.bfloat16
+    >>> resolve_precision("auto", "cpu") in PRECISIONS
+    True
 """
 
 from __future__ import annotations
 
 import contextlib
+import sys
 
 import torch
 
-__all__ = ["DeviceError", "PRECISIONS", "autocast", "resolve_device"]
+__all__ = ["DeviceError", "PRECISIONS", "PRECISION_CHOICES", "autocast", "native_bf16",
+           "resolve_device", "resolve_precision"]
 
-#: The precisions every entry point accepts: fp32, or bf16 autocast of the forward passes.
+#: The precisions a model runs in: fp32, or bf16 autocast of the forward passes.
 PRECISIONS = ("fp32", "bf16")
+#: What configs and command lines accept: a precision, or ``auto`` (:func:`resolve_precision`).
+PRECISION_CHOICES = ("auto", *PRECISIONS)
+
+_warned_emulated: set[str] = set()  # devices whose emulated-bf16 notice was printed
 
 
 class DeviceError(ValueError):
@@ -64,14 +77,54 @@ def resolve_device(device: str | torch.device | None = "auto", local_rank: int =
     return dev
 
 
-def autocast(device: torch.device | str, precision: str) -> contextlib.AbstractContextManager:
-    """The context the forward passes run under: ``bf16`` autocast, or nothing for ``fp32``.
+def native_bf16(device: torch.device | str) -> bool:
+    """Whether ``device`` computes bf16 natively: a CUDA GPU that supports it
+    (``torch.cuda.is_bf16_supported``, Ampere and later), or a CPU whose oneDNN has bf16
+    kernels (AVX-512 or AMX on x86). ``False`` elsewhere (AVX2-only CPUs emulate bf16)."""
+    dev = torch.device(device)
+    try:
+        if dev.type == "cuda":
+            return bool(torch.cuda.is_available() and torch.cuda.is_bf16_supported())
+        if dev.type == "cpu":
+            return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):  # a build without oneDNN / without the query
+        return False
+    return False
+
+
+def resolve_precision(precision: str, device: torch.device | str) -> str:
+    """The precision (one of :data:`PRECISIONS`) that ``precision`` means on ``device``.
+
+    ``auto``: ``bf16`` where :func:`native_bf16`, else ``fp32``. ``fp32`` and ``bf16``
+    are kept as asked; ``bf16`` on a CPU that emulates it prints a one-time notice on
+    stderr (it runs, ~10x slower than fp32 on such a CPU).
 
     Raises:
-        ValueError: ``precision`` is not one of :data:`PRECISIONS`.
+        ValueError: ``precision`` is not one of :data:`PRECISION_CHOICES`.
     """
-    if precision not in PRECISIONS:
-        raise ValueError(f"precision {precision!r}: expected one of {', '.join(PRECISIONS)}")
+    if precision not in PRECISION_CHOICES:
+        raise ValueError(f"precision {precision!r}: expected one of {', '.join(PRECISION_CHOICES)}")
+    if precision == "auto":
+        return "bf16" if native_bf16(device) else "fp32"
+    dev = torch.device(device)
+    if precision == "bf16" and dev.type == "cpu" and "cpu" not in _warned_emulated \
+            and not native_bf16(dev):
+        _warned_emulated.add("cpu")
+        print(f"[liet] notice: precision bf16 on a CPU without native bf16 kernels (oneDNN: "
+              f"{torch.backends.cpu.get_cpu_capability()}, no AVX-512/AMX): autocast is "
+              "emulated and ~10x slower than fp32 here; precision=auto picks fp32 on such CPUs",
+              file=sys.stderr, flush=True)
+    return precision
+
+
+def autocast(device: torch.device | str, precision: str) -> contextlib.AbstractContextManager:
+    """The context the forward passes run under: ``bf16`` autocast, or nothing for ``fp32``
+    (``auto``: :func:`resolve_precision`).
+
+    Raises:
+        ValueError: ``precision`` is not one of :data:`PRECISION_CHOICES`.
+    """
+    precision = resolve_precision(precision, device)
     if precision == "fp32":
         return contextlib.nullcontext()
     device_type = torch.device(device).type

@@ -35,3 +35,51 @@ def test_autocast_precisions():
         assert torch.nn.functional.linear(x, w).dtype == torch.float32
     with pytest.raises(ValueError, match="fp16"):
         autocast("cpu", "fp16")
+
+
+@pytest.fixture
+def cpu_bf16(monkeypatch):
+    """Set whether the CPU counts as computing bf16 natively; the notice unsent."""
+    import liet.runtime as runtime
+
+    monkeypatch.setattr(runtime, "_warned_emulated", set())
+
+    def set_native(native: bool) -> None:
+        monkeypatch.setattr(torch.ops.mkldnn, "_is_mkldnn_bf16_supported", lambda: native)
+    return set_native
+
+
+@pytest.mark.parametrize("native, expected", [(True, "bf16"), (False, "fp32")])
+def test_auto_precision_is_bf16_only_where_the_cpu_computes_it(cpu_bf16, native, expected):
+    from liet.runtime import native_bf16, resolve_precision
+
+    cpu_bf16(native)
+    assert native_bf16("cpu") is native
+    assert resolve_precision("auto", "cpu") == expected
+    with autocast("cpu", "auto"):
+        y = torch.nn.functional.linear(torch.rand(2, 4), torch.rand(3, 4))
+    assert y.dtype == {"bf16": torch.bfloat16, "fp32": torch.float32}[expected]
+    assert resolve_precision("fp32", "cpu") == "fp32"
+
+
+def test_bf16_asked_for_on_an_emulating_cpu_runs_with_one_notice(cpu_bf16, capsys):
+    from liet.runtime import resolve_precision
+
+    cpu_bf16(True)
+    assert resolve_precision("bf16", "cpu") == "bf16"
+    assert capsys.readouterr().err == ""
+    cpu_bf16(False)
+    assert [resolve_precision("bf16", "cpu") for _ in range(3)] == ["bf16"] * 3
+    err = capsys.readouterr().err
+    assert err.count("notice") == 1 and "precision=auto picks fp32" in err
+
+
+def test_native_bf16_is_false_where_the_build_cannot_tell(monkeypatch):
+    from liet.runtime import native_bf16
+
+    def missing():
+        raise RuntimeError("no oneDNN")
+    monkeypatch.setattr(torch.ops.mkldnn, "_is_mkldnn_bf16_supported", missing)
+    assert native_bf16("cpu") is False
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    assert native_bf16("cuda") is False

@@ -21,7 +21,7 @@ from liet.data.judgments import JudgmentFormatError
 from liet.eval.evaluate import NothingToScoreError, evaluate_model, list_split
 from liet.eval.lidar_path import has_lidar_path, lidar_path_diagnostics, lidar_path_warnings
 from liet.eval.report import format_table, write_csv, write_json
-from liet.runtime import resolve_device
+from liet.runtime import PRECISION_CHOICES, resolve_device
 
 __all__ = ["register", "row_names"]
 
@@ -126,8 +126,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--json", metavar="OUT", help="write all figures as JSON")
     p.add_argument("--csv", metavar="OUT", help="write the numeric figures as CSV")
     p.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:N, auto")
-    p.add_argument("--precision", default="fp32", choices=("fp32", "bf16"),
-                   help="bf16 runs the models under torch.autocast (default fp32)")
+    p.add_argument("--precision", default="fp32", choices=PRECISION_CHOICES,
+                   help="bf16 runs the models under torch.autocast; auto: bf16 where the "
+                        "device computes it natively, else fp32 (default fp32)")
     p.add_argument("--batch-size", type=int, default=1, help="images per forward pass")
     p.add_argument(
         "--encoding",

@@ -706,7 +706,7 @@ def evaluate_model(
         split: the split name, or ``None`` for every image.
         batch_size: images per ``decompose`` call (runs of same-size images).
         device: where the model runs (:func:`liet.runtime.resolve_device` spec).
-        precision: ``"fp32"`` or ``"bf16"`` (autocast, :func:`liet.runtime.autocast`).
+        precision: ``"fp32"``, ``"bf16"`` or ``"auto"`` (autocast, :func:`liet.runtime.autocast`).
         judgments: override the folder's judgments (a path, a set, or a mapping of sets).
         encoding: see above.
         delta: the WHDR ratio margin.

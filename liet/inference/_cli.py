@@ -27,6 +27,7 @@ from liet.inference.decompose import (
 )
 from liet.inference.export import ExportError, export_onnx
 from liet.inference.listing import format_listing, list_recipes, model_info, recipes_dir
+from liet.runtime import PRECISION_CHOICES
 
 __all__ = ["register"]
 
@@ -160,8 +161,9 @@ def _add_decompose(sub: argparse._SubParsersAction) -> None:
                    help="images per forward pass (same-size images only; default 1)")
     p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"),
                    help="default auto: cuda if available")
-    p.add_argument("--precision", default="fp32", choices=("fp32", "bf16"),
-                   help="bf16 runs under torch.autocast (default fp32)")
+    p.add_argument("--precision", default="fp32", choices=PRECISION_CHOICES,
+                   help="bf16 runs under torch.autocast; auto: bf16 where the device computes "
+                        "it natively, else fp32 (default fp32)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bar on stderr (default: when stderr is a terminal)")
     add_threads_option(p)

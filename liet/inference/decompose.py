@@ -49,7 +49,7 @@ from tqdm.auto import tqdm
 
 import liet
 from liet.data.errors import DatasetError
-from liet.runtime import PRECISIONS, autocast, resolve_device
+from liet.runtime import PRECISION_CHOICES, PRECISIONS, autocast, resolve_device
 
 from .io import (
     collect_inputs,
@@ -142,8 +142,8 @@ def load_inference_model(
 
 # ----------------------------------------------------------------------------- the steps
 def _check_options(precision: str, batch_size: int, max_side: int | None) -> None:
-    if precision not in PRECISIONS:
-        raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+    if precision not in PRECISION_CHOICES:
+        raise ValueError(f"precision must be one of {PRECISION_CHOICES}, got {precision!r}")
     if batch_size < 1:
         raise ValueError(f"batch_size must be >= 1, got {batch_size}")
     if max_side is not None and max_side < 1:
@@ -376,7 +376,8 @@ def decompose_files(
             batch. A batch that fails is retried one image at a time.
         device: torch device or ``"auto"``; default: the model's device (CPU if none).
         precision: ``"fp32"``, or ``"bf16"`` to run under ``torch.autocast(..., bfloat16)``
-            (outputs are cast back to float32 before writing).
+            (outputs are cast back to float32 before writing); ``"auto"``: bf16 where the
+            device computes it natively (:func:`liet.runtime.resolve_precision`).
         progress: show a tqdm bar on stderr (None: only when stderr is a terminal).
         on_result: called with each :class:`DecomposeResult` as soon as it is known.
         on_skip: called with ``(path, reason)`` for each folder entry left out.

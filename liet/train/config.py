@@ -131,7 +131,9 @@ class TrainConfig:
         seed: seeds model init, data order, augmentation and the objectives' noise.
         device: ``auto`` (CUDA when available), ``cpu``, ``cuda`` or ``cuda:N``; under
             torchrun each process takes ``cuda:LOCAL_RANK``.
-        precision: ``fp32`` or ``bf16`` (autocast of the forward passes; weights stay fp32).
+        precision: ``fp32`` or ``bf16`` (autocast of the forward passes; weights stay fp32),
+            or ``auto``: bf16 where the device computes it natively, else fp32
+            (:func:`liet.runtime.resolve_precision`; the run's first log line says which).
         channels_last: keep weights and activations in channels-last memory format.
         deterministic: ``torch.use_deterministic_algorithms`` and no cuDNN benchmarking.
         threads: CPU threads for torch (``torch.set_num_threads``); 0 keeps torch's default.
@@ -160,7 +162,7 @@ class TrainConfig:
     max_train_minutes: float | None = None
     seed: int = 0
     device: str = "auto"
-    precision: Literal["fp32", "bf16"] = "fp32"
+    precision: Literal["auto", "fp32", "bf16"] = "fp32"
     channels_last: bool = False
     deterministic: bool = False
     threads: int = 0

@@ -67,7 +67,7 @@ from liet.eval.lidar_path import (
     lidar_path_warnings,
 )
 from liet.models import create_model, model_config
-from liet.runtime import DeviceError, autocast
+from liet.runtime import DeviceError, autocast, resolve_precision
 
 from .checkpoint import (
     CHECKPOINT_DIR,
@@ -319,6 +319,7 @@ class GANTrainer:
             self.logger.write(
                 f"[{self.recipe}] {what} in {self.run_dir} | {self.model_name}: {n_g:,} generator + "
                 f"{n_d:,} discriminator parameters | {env.world_size} process(es) on {env.device} | "
+                f"precision {self.precision}{' (auto)' if cfg.precision == 'auto' else ''} | "
                 f"terms: {', '.join(self.objective.generator_term_names)}")
         barrier(env)
 
@@ -477,8 +478,14 @@ class GANTrainer:
             return None
         return resume_command(self.method, self.run_dir, self.env.world_size)
 
+    @property
+    def precision(self) -> str:
+        """The precision the forward passes run in: ``cfg.precision`` with ``auto``
+        resolved on the run's device (:func:`liet.runtime.resolve_precision`)."""
+        return resolve_precision(self.cfg.precision, self.env.device)
+
     def _autocast(self) -> contextlib.AbstractContextManager:
-        return autocast(self.env.device, self.cfg.precision)
+        return autocast(self.env.device, self.precision)
 
     @contextlib.contextmanager
     def _side_rng(self) -> Iterator[None]:

@@ -1,6 +1,6 @@
 # Launch: python recipes/liet.py --config recipes/configs/liet_quick.yaml
 # Demo (make demo): python recipes/liet.py --config recipes/configs/liet_quick.yaml --demo
-# CPU-sized preset of liet.yaml: small networks, 128 x 128 crops, bf16 on one thread, 500 iterations (at most 7
+# CPU-sized preset of liet.yaml: small networks, 128 x 128 crops, bf16 where native (else fp32) on one thread, 500 iterations (at most 7
 # minutes) on the embedded synthetic dataset; every other key as in the paper's preset except three LiDAR-path
 # settings chosen from measurements (loss.anchor=100, loss.aa_masked_statistics=true, and L_AA's schedule
 # loss.aa_start=250 loss.aa_ramp=250; docs/lidar_path.md): eq. 9 as written inverts the LiDAR-path albedo
@@ -13,7 +13,7 @@ iters: 500                    # training iterations, each one discriminator + on
 max_train_minutes: 7.0        # stop early (saving, logging, evaluating) after this much training time; null: no limit
 seed: 0                       # seeds init, data order, crops/flips and style noise: same seed, same run
 device: auto                  # auto (CUDA if available) | cpu | cuda | cuda:N; under torchrun: cuda:LOCAL_RANK
-precision: bf16               # fp32 | bf16 (torch.autocast of the forward passes; weights stay fp32); bf16 tracks fp32 here (benchmarks/RESULTS.md)
+precision: auto               # auto: bf16 where the CPU (AVX-512/AMX) or GPU computes it natively, else fp32 (AVX2-only CPUs emulate bf16, ~10x slower) | fp32 | bf16 (autocast; weights stay fp32); bf16 tracks fp32 (benchmarks/RESULTS.md)
 channels_last: true           # channels-last memory format for weights and activations
 deterministic: false          # torch.use_deterministic_algorithms (bit-exact GPU reruns; slower)
 threads: 1                    # CPU threads for torch (0: torch's default); one thread: two such runs side by side fill the 2 cores (liet.threads: benchmarks/RESULTS.md)

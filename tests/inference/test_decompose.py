@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import subprocess
 import sys
@@ -355,3 +356,19 @@ def test_an_interrupted_write_leaves_no_partial_set(photos, tmp_path, monkeypatc
         decompose_files(liet.create_model("baseline_r"),
                         [photos / "odd.png", photos / "rgba.png"], out)
     assert sorted(p.name for p in out.iterdir()) == ["odd_albedo.png", "odd_shade.png"]
+
+
+@pytest.mark.parametrize("native", [True, False])
+def test_cli_precision_auto_follows_the_cpu(native, tmp_path, tiny_liet, capsys, monkeypatch):
+    import liet.runtime as runtime
+
+    monkeypatch.setattr(torch.ops.mkldnn, "_is_mkldnn_bf16_supported", lambda: native)
+    seen = []
+    monkeypatch.setattr(runtime.torch, "autocast", lambda **kw: seen.append(kw["dtype"]) or
+                        contextlib.nullcontext())
+    write_image(tmp_path / "in" / "a.png", torch.rand(3, 24, 28))
+    rc = main(["decompose", str(tmp_path / "in"), "--checkpoint", str(tiny_liet), "--out",
+               str(tmp_path / "out"), "--precision", "auto", "--device", "cpu"])
+    assert rc == 0, capsys.readouterr().err
+    assert seen == ([torch.bfloat16] if native else [])  # fp32: no autocast at all
+    assert _shape(tmp_path / "out" / "a_albedo.png") == (24, 28, 3)

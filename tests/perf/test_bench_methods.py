@@ -9,11 +9,16 @@ from liet.train.methods import METHODS, Method, get_method, list_methods, regist
 BENCH = importlib.import_module("benchmarks.bench")
 
 
-def test_the_quick_sweep_has_every_method_with_its_preset_settings():
+def test_the_quick_sweep_has_every_method_with_its_preset_settings(monkeypatch):
+    import torch
+
+    for native, dtype in ((True, "bf16"), (False, "fp32")):  # precision: auto, resolved
+        monkeypatch.setattr(torch.ops.mkldnn, "_is_mkldnn_bf16_supported", lambda n=native: n)
+        assert {c["dtype"] for c in BENCH.quick_preset_configs()} == {dtype}
     configs = BENCH.quick_preset_configs()
     assert [c["recipe"] for c in configs] == list_methods()
     for c in configs:
-        assert c["crop"] == 128 and c["dtype"] == "bf16" and c["channels_last"]
+        assert c["crop"] == 128 and c["channels_last"]
         assert c["threads"] == 1 and c["preset_loss"]
 
 

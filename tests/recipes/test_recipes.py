@@ -404,3 +404,21 @@ def test_fused_and_loop_adam_train_alike(tiny_data, tmp_path):
     for step in a:
         for key, v in a[step].items():
             assert b[step][key] == pytest.approx(v, rel=1e-3, abs=1e-6), (step, key)
+
+
+@pytest.mark.parametrize("native, expected", [(True, "bf16"), (False, "fp32")])
+def test_precision_auto_runs_and_names_what_it_resolved_to(native, expected, tiny_data, tmp_path,
+                                                           monkeypatch, capsys):
+    monkeypatch.setattr(torch.ops.mkldnn, "_is_mkldnn_bf16_supported", lambda: native)
+    run_dir = tmp_path / "run"
+    assert run("usi3d", tiny_data, run_dir, iters=1, precision="auto", device="cpu") == 0
+    assert f"| precision {expected} (auto) |" in capsys.readouterr().err
+    assert "precision: auto" in (run_dir / "config.yaml").read_text()  # the config as given
+
+
+def test_the_quick_presets_pick_their_precision_per_machine():
+    from liet.train import get_method
+
+    for name in ("usi3d", "iid_li", "liet"):
+        method = get_method(name)
+        assert method.load_config(CONFIGS / f"{name}_quick.yaml", []).precision == "auto", name

@@ -389,6 +389,10 @@ def test_the_driver_trains_scores_and_reports_end_to_end(judged_data, tmp_path, 
         done = json.loads((run_dir / "DONE").read_text())
         assert done["steps"] == 2 and done["iters"] == 2 and done["threads"] >= 1
         assert done["parallel_jobs"] == 2 and done["sessions"] == 1 and done["device"] == "cpu"
+        # the precision as the recipe resolved it (the quick presets say auto), and the CPU
+        from liet.runtime import resolve_precision
+        assert done["precision"] == resolve_precision("auto", "cpu")
+        assert done["machine"]["cpu_capability"] == torch.backends.cpu.get_cpu_capability()
         assert done["seconds"] > 0 and len(done["load_start"]) == 3
         # the recipe's own clock, which a killed driver cannot lose, within the session's time
         assert done["seconds_source"] == "checkpoint"
@@ -412,6 +416,7 @@ def test_the_driver_trains_scores_and_reports_end_to_end(judged_data, tmp_path, 
     assert {v["entry"] for v in result["flatness"]} == {"usi3d", "liet_anchored"}
     md = (out / "results.md").read_text()
     assert "## Sensor mode `ideal`" in md and "| liet_anchored | 2 |" in md
+    assert f"4 runs (precision: 4 {done['precision']})" in md
     assert "| usi3d ² | 2 |" in md and "## Decisive checks" in md and "Flatness" in md
     assert "x_RL rank correlation with the intensity, seed mean" in md
     png = (tmp_path / "curves.png").read_bytes()
