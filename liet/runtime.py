@@ -110,7 +110,7 @@ def resolve_precision(precision: str, device: torch.device | str) -> str:
     if precision == "bf16" and dev.type == "cpu" and "cpu" not in _warned_emulated \
             and not native_bf16(dev):
         _warned_emulated.add("cpu")
-        print(f"[liet] notice: precision bf16 on a CPU without native bf16 kernels (oneDNN: "
+        print(f"[liet] notice: precision bf16 on a CPU without native bf16 kernels (torch: "
               f"{torch.backends.cpu.get_cpu_capability()}, no AVX-512/AMX): autocast is "
               "emulated and ~10x slower than fp32 here; precision=auto picks fp32 on such CPUs",
               file=sys.stderr, flush=True)
