@@ -367,22 +367,16 @@ def machine() -> dict:
     return info
 
 
-def _precision_of(run_dir: Path) -> str | None:
-    """The precision the recipe reported (``... | precision <p> ...``: ``auto`` resolved)."""
-    log = run_dir / "train.log"
-    if not log.is_file():
-        return None
-    found = re.findall(r"\| precision (\S+)", log.read_text(errors="replace"))
-    return found[-1] if found else None
+#: What the recipe's banner line reports, by DONE key: ``... process(es) on <device> |
+#: precision <p> ...`` (the precision with ``auto`` resolved).
+_REPORTED = {"device": r"process\(es\) on (\S+)", "precision": r"\| precision (\S+)"}
 
 
-def _device_of(run_dir: Path) -> str | None:
-    """The device the recipe reported (``... process(es) on <device> ...``)."""
+def _reported(run_dir: Path) -> dict[str, str | None]:
+    """The device and precision the recipe last reported in ``train.log`` (``None``: not found)."""
     log = run_dir / "train.log"
-    if not log.is_file():
-        return None
-    found = re.findall(r"process\(es\) on (\S+)", log.read_text(errors="replace"))
-    return found[-1] if found else None
+    text = log.read_text(errors="replace") if log.is_file() else ""
+    return {key: (re.findall(pattern, text) or [None])[-1] for key, pattern in _REPORTED.items()}
 
 
 def _finish(run: Run, session: dict, iters: int, minutes: float | None,
@@ -409,8 +403,7 @@ def _finish(run: Run, session: dict, iters: int, minutes: float | None,
         "load_start": sessions[0].get("load_start"),
         "load_end": session.get("load_end"),
         "sessions": len(sessions),
-        "device": _device_of(run.run_dir),
-        "precision": _precision_of(run.run_dir),
+        **_reported(run.run_dir),
         "machine": info,
         "entry": run.entry.name,
         "mode": run.mode,

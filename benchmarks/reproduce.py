@@ -484,11 +484,9 @@ def _machine_notes(scores: dict) -> list[str]:
     for host, h in hosts.items():
         load = (f"; 1-min load average {min(h['load']):.1f}-{max(h['load']):.1f} at the runs' "
                 "starts and ends" if h["load"] else "")
-        gpu = f", {h['gpu']}" if h["gpu"] else ""
-        cpu = f" {h['cpu']}," if h["cpu"] else ""
+        what = ", ".join(x for x in (h["cpu"], f"{h['cpus']} CPUs", h["gpu"]) if x)
         prec = ", ".join(f"{n} {p}" for p, n in sorted(h["precision"].items()))
-        notes.append(f"Machine `{host}` ({cpu} {h['cpus']} CPUs{gpu}): {h['runs']} runs "
-                     f"(precision: {prec}){load}.".replace("( ", "("))
+        notes.append(f"Machine `{host}` ({what}): {h['runs']} runs (precision: {prec}){load}.")
     return notes
 
 
