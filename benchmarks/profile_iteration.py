@@ -2,14 +2,15 @@
 """Where the time of a quick-preset training iteration goes (``torch.profiler``).
 
     python benchmarks/profile_iteration.py [--recipe usi3d iid_li liet] [--iters 5] [--warmup 3]
-                                 [--threads 1] [--json OUT.json]
+                                 [--threads 1] [--precision auto] [--json OUT.json]
     LIET_BENCH_SRC=/other/checkout python benchmarks/profile_iteration.py   # another tree
 
 For each recipe it builds the iteration ``benchmarks/bench.py`` times (``GANTrainer.train_step``
 with the recipe's quick preset: ``recipes/configs/<recipe>_quick.yaml``'s model, loss and
-precision: dim 16, style_dim 8, mlp_dim 64, n_layer 3, dis_dim 16, crop 128, bf16 +
-channels_last, one thread), runs ``--warmup`` iterations, then profiles ``--iters`` and
-prints, per iteration:
+precision: dim 16, style_dim 8, mlp_dim 64, n_layer 3, dis_dim 16, crop 128, channels_last,
+one thread, ``precision: auto``, i.e. bf16 where the CPU computes it natively and fp32 where
+bf16 would be emulated; ``--precision`` overrides it), runs ``--warmup`` iterations, then
+profiles ``--iters`` and prints, per iteration:
 
 - **ops**: the op-level table (self CPU time of each ATen op / autograd function);
 - **categories**: the same self times grouped -- convolution forward / backward, instance
@@ -81,16 +82,19 @@ def category(name: str) -> str:
 
 
 # =============================================================================== the step
-def quick_step(recipe: str, threads: int, crop: int = 128, precision: str = "bf16",
+def quick_step(recipe: str, threads: int, crop: int = 128, precision: str = "auto",
                channels_last: bool = True):
-    """bench.py's ``RealStep`` for the recipe's quick preset (model and loss sections)."""
+    """bench.py's ``RealStep`` for the recipe's quick preset (model and loss sections);
+    ``precision`` ``auto`` is resolved as the preset resolves it (``liet.runtime``)."""
     import bench
     import torch
+
+    precision = bench._resolved_dtype(precision, "cpu")
 
     if threads > 0:
         torch.set_num_threads(threads)
     torch.manual_seed(0)
-    step = bench.RealStep(recipe, precision, channels_last, "cpu", dict(QUICK_MODEL),
+    step = bench.RealStep(recipe, bench._resolved_dtype(precision, "cpu"), channels_last, "cpu", dict(QUICK_MODEL),
                           loss_overrides=bench.quick_loss_overrides(recipe))
     batch = step.prepare(bench.synthetic_batch(crop))
     return step, batch
@@ -258,10 +262,12 @@ def profile_data(recipe: str, n: int = 40) -> dict:
 
 
 def run(recipe: str, a: argparse.Namespace) -> dict:
+    import bench
     import torch
     from torch.profiler import ProfilerActivity, profile
 
-    step, batch = quick_step(recipe, a.threads)
+    precision = bench._resolved_dtype(a.precision, "cpu")
+    step, batch = quick_step(recipe, a.threads, precision=precision)
     for _ in range(a.warmup):
         step(batch)
     plain = []
@@ -277,6 +283,7 @@ def run(recipe: str, a: argparse.Namespace) -> dict:
     res = analyse(prof.events(), a.iters, wall)
     res["unprofiled_median_s"] = statistics.median(plain)
     res["recipe"], res["threads"] = recipe, torch.get_num_threads()
+    res["precision"] = precision
     if not a.no_data:
         res["data"] = profile_data(recipe)
     return res
@@ -293,7 +300,8 @@ def markdown(res: dict, top: int) -> str:
         return f"{100 * v / w:.1f} %"
 
     out = [f"### {res['recipe']}: {ms(w)} ms per profiled iteration "
-           f"(unprofiled median {ms(res['unprofiled_median_s'])} ms), {res['threads']} thread(s)",
+           f"(unprofiled median {ms(res['unprofiled_median_s'])} ms), {res['threads']} thread(s), "
+           f"{res.get('precision', 'bf16')}",
            "", "| category | ms / it | share |", "|---|---|---|"]
     out += [f"| {k} | {ms(v)} | {pct(v)} |" for k, v in res["categories"]]
     out += ["", "| phase | ms / it | share |", "|---|---|---|"]
@@ -318,6 +326,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--iters", type=int, default=5)
     p.add_argument("--warmup", type=int, default=3)
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--precision", choices=("auto", "fp32", "bf16"), default="auto",
+                   help="autocast precision; auto (the quick presets'): bf16 where the CPU "
+                        "computes it natively, else fp32")
     p.add_argument("--top", type=int, default=25, help="rows of the op table")
     p.add_argument("--no-data", action="store_true", help="skip the data-loader timing")
     p.add_argument("--json", type=Path, default=None, help="also write the results here")
