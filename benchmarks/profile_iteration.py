@@ -26,7 +26,9 @@ profiles ``--iters`` and prints, per iteration:
   profiler's sequence numbers), so it is exact, not estimated. "outside parts" is the
   objective's own ops (value-range maps, losses, masks);
 - **data**: the real training loader of the preset (``liet.train.data``, the embedded
-  synthetic set) timed per batch, with the number of flat-crop redraws.
+  synthetic set) timed per batch, with the number of flat-crop redraws;
+- **convolutions by shape** (``--shapes``): forward and backward time, calls and GFLOP/s of
+  each convolution shape (input and weight), the slowest first.
 
 The profiler slows every op a little (a few microseconds each); the unprofiled median of
 the same iterations is printed beside it, and shares are of the profiled wall time.
@@ -275,18 +277,63 @@ def run(recipe: str, a: argparse.Namespace) -> dict:
         t = time.perf_counter()
         step(batch)
         plain.append(time.perf_counter() - t)
-    with labelled(step), profile(activities=[ProfilerActivity.CPU]) as prof:
+    with labelled(step), profile(activities=[ProfilerActivity.CPU],
+                                 record_shapes=a.shapes) as prof:
         t = time.perf_counter()
         for _ in range(a.iters):
             step(batch)
         wall = time.perf_counter() - t
     res = analyse(prof.events(), a.iters, wall)
+    if a.shapes:
+        res["conv_shapes"] = conv_shapes(prof.events(), a.iters)
     res["unprofiled_median_s"] = statistics.median(plain)
     res["recipe"], res["threads"] = recipe, torch.get_num_threads()
     res["precision"] = precision
     if not a.no_data:
         res["data"] = profile_data(recipe)
     return res
+
+
+def conv_shapes(events, n_iters: int) -> list[dict]:
+    """Per convolution shape (input, weight; batch included), per iteration: forward and
+    backward self time (s), calls, and the GFLOP/s of each (forward: 2 x multiply-adds of
+    the output; backward: that for each gradient it computes, of the input and of the
+    weight), slowest first."""
+    import math
+
+    rows: dict[tuple[tuple, tuple], dict] = {}
+    for e in events:
+        name = e.name
+        if name not in ("aten::convolution_backward", "aten::mkldnn_convolution",
+                        "aten::_slow_conv2d_forward", "aten::_slow_conv2d_backward"):
+            continue
+        shapes = e.input_shapes
+        backward = name.endswith("backward")
+        # backward: (grad_output, input, weight, ...); forward: (input, weight, ...)
+        out, x, w = (shapes[0], shapes[1], shapes[2]) if backward else (None, shapes[0], shapes[1])
+        if len(x) != 4 or len(w) != 4:
+            continue
+        r = rows.setdefault((tuple(x), tuple(w)), {
+            "input": list(x), "weight": list(w), "forward_s": 0.0, "backward_s": 0.0,
+            "calls": 0, "gflop_forward": None})
+        r["backward_s" if backward else "forward_s"] += e.self_cpu_time_total / 1e6 / n_iters
+        if backward:
+            r["gflop_forward"] = 2 * math.prod(out) * w[1] * w[2] * w[3] / 1e9
+            mask = (getattr(e, "concrete_inputs", None) or [None])[-1]
+            grads = sum(map(bool, mask[:2])) if isinstance(mask, list) and len(mask) >= 2 else 2
+            r["backward_gflop"] = r.get("backward_gflop", 0.0) + grads * r["gflop_forward"]
+        else:
+            r["calls"] += 1
+    out_rows = []
+    for r in rows.values():
+        r["calls"] = round(r["calls"] / n_iters)
+        g = r.pop("gflop_forward")
+        gb = r.pop("backward_gflop", 0.0) / n_iters  # summed over the backward calls
+        r["forward_gflops"] = (g / (r["forward_s"] / max(r["calls"], 1))
+                               if g and r["forward_s"] else None)
+        r["backward_gflops"] = gb / r["backward_s"] if gb and r["backward_s"] else None
+        out_rows.append(r)
+    return sorted(out_rows, key=lambda r: -(r["forward_s"] + r["backward_s"]))
 
 
 # =============================================================================== output
@@ -311,6 +358,15 @@ def markdown(res: dict, top: int) -> str:
     out += ["", f"| op (top {top} by self time) | ms / it | calls / it | share |",
             "|---|---|---|---|"]
     out += [f"| `{k}` | {ms(v)} | {n:.0f} | {pct(v)} |" for k, v, n in res["ops"][:top]]
+    if res.get("conv_shapes"):
+        def rate(v):
+            return "-" if v is None else f"{v:.0f}"
+
+        out += ["", "| convolution (input, weight) | calls / it | forward ms / it | backward ms / it "
+                    "| forward GFLOP/s | backward GFLOP/s |", "|---|---|---|---|---|---|"]
+        out += [f"| {r['input']} * {r['weight']} | {r['calls']} | {ms(r['forward_s'])} | "
+                f"{ms(r['backward_s'])} | {rate(r['forward_gflops'])} | {rate(r['backward_gflops'])} |"
+                for r in res["conv_shapes"][:top]]
     if "data" in res:
         d = res["data"]
         out += ["", f"Data (the real loader, num_workers 0): {ms(d['batch_median_s'])} ms per "
@@ -331,6 +387,8 @@ def main(argv: list[str] | None = None) -> int:
                         "computes it natively, else fp32")
     p.add_argument("--top", type=int, default=25, help="rows of the op table")
     p.add_argument("--no-data", action="store_true", help="skip the data-loader timing")
+    p.add_argument("--shapes", action="store_true",
+                   help="also a table of the convolutions by shape (records shapes: slower)")
     p.add_argument("--json", type=Path, default=None, help="also write the results here")
     a = p.parse_args(argv)
     results = []
