@@ -91,13 +91,11 @@ def quick_step(recipe: str, threads: int, crop: int = 128, precision: str = "aut
     import bench
     import torch
 
-    precision = bench._resolved_dtype(precision, "cpu")
-
     if threads > 0:
         torch.set_num_threads(threads)
     torch.manual_seed(0)
-    step = bench.RealStep(recipe, bench._resolved_dtype(precision, "cpu"), channels_last, "cpu", dict(QUICK_MODEL),
-                          loss_overrides=bench.quick_loss_overrides(recipe))
+    step = bench.RealStep(recipe, bench._resolved_dtype(precision, "cpu"), channels_last, "cpu",
+                          dict(QUICK_MODEL), loss_overrides=bench.quick_loss_overrides(recipe))
     batch = step.prepare(bench.synthetic_batch(crop))
     return step, batch
 
