@@ -262,12 +262,10 @@ def profile_data(recipe: str, n: int = 40) -> dict:
 
 
 def run(recipe: str, a: argparse.Namespace) -> dict:
-    import bench
     import torch
     from torch.profiler import ProfilerActivity, profile
 
-    precision = bench._resolved_dtype(a.precision, "cpu")
-    step, batch = quick_step(recipe, a.threads, precision=precision)
+    step, batch = quick_step(recipe, a.threads, precision=a.precision)
     for _ in range(a.warmup):
         step(batch)
     plain = []
@@ -286,7 +284,7 @@ def run(recipe: str, a: argparse.Namespace) -> dict:
         res["conv_shapes"] = conv_shapes(prof.events(), a.iters)
     res["unprofiled_median_s"] = statistics.median(plain)
     res["recipe"], res["threads"] = recipe, torch.get_num_threads()
-    res["precision"] = precision
+    res["precision"] = step.trainer.precision  # auto resolved
     if not a.no_data:
         res["data"] = profile_data(recipe)
     return res
@@ -315,12 +313,12 @@ def conv_shapes(events, n_iters: int) -> list[dict]:
             "input": list(x), "weight": list(w), "forward_s": 0.0, "backward_s": 0.0,
             "calls": 0, "gflop_forward": None})
         r["backward_s" if backward else "forward_s"] += e.self_cpu_time_total / 1e6 / n_iters
-        if backward:
-            r["gflop_forward"] = 2 * math.prod(out) * w[1] * w[2] * w[3] / 1e9
+        if name == "aten::convolution_backward":  # the FLOPs once: _slow_conv2d_backward
+            r["gflop_forward"] = 2 * math.prod(out) * w[1] * w[2] * w[3] / 1e9  # runs inside it
             mask = (getattr(e, "concrete_inputs", None) or [None])[-1]
             grads = sum(map(bool, mask[:2])) if isinstance(mask, list) and len(mask) >= 2 else 2
             r["backward_gflop"] = r.get("backward_gflop", 0.0) + grads * r["gflop_forward"]
-        else:
+        elif not backward:
             r["calls"] += 1
     out_rows = []
     for r in rows.values():

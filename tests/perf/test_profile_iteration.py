@@ -42,13 +42,14 @@ def test_one_profiled_iteration_reports_its_precision_and_convolutions(tmp_path,
     assert times == sorted(times, reverse=True)
 
 
+@pytest.mark.parametrize("dtype", ["float32", "bfloat16"])  # bf16: the slow kernels where emulated
 @pytest.mark.parametrize("input_grad", [False, True])
-def test_backward_counts_the_gradients_it_computes(input_grad):
+def test_backward_counts_the_gradients_it_computes(input_grad, dtype):
     import torch
     from torch.profiler import ProfilerActivity, profile
 
-    conv = torch.nn.Conv2d(3, 4, 3)
-    x = torch.randn(2, 3, 10, 10, requires_grad=input_grad)
+    conv = torch.nn.Conv2d(3, 4, 3).to(getattr(torch, dtype))
+    x = torch.randn(2, 3, 10, 10, dtype=conv.weight.dtype, requires_grad=input_grad)
     with profile(activities=[ProfilerActivity.CPU], record_shapes=True) as prof:
         conv(x).sum().backward()
     (row,) = PROFILE.conv_shapes(prof.events(), 1)
