@@ -24,6 +24,7 @@ those of an uninterrupted run. Items are dicts: ``image`` (3, H, W), ``lidar`` a
 from __future__ import annotations
 
 import random
+import signal
 import zlib
 from collections.abc import Iterator
 from pathlib import Path
@@ -208,11 +209,21 @@ class TrainingSamples(Dataset):
         }
 
 
-def _seed_worker(worker_id: int) -> None:
-    """Seed numpy and python in a DataLoader worker from its torch seed (set by the loader)."""
+def _init_worker(worker_id: int) -> None:
+    """Set up a DataLoader worker: seed numpy and python from its torch seed (set by the
+    loader), and leave SIGINT and SIGTERM to the training process.
+
+    Ctrl-C, ``timeout``, ``kill -- -PGID``, systemd and batch schedulers signal every process
+    of a run. A worker killed by SIGTERM makes torch raise in the training process at once,
+    mid-step, so the run would stop without its checkpoint. Ignoring the signals here lets the
+    training process finish the step, save and shut the workers down itself (a worker whose
+    parent dies exits on its own within seconds).
+    """
     s = torch.initial_seed() % 2**32
     np.random.seed(s)
     random.seed(s)
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, signal.SIG_IGN)
 
 
 def build_train_loader(cfg: DataConfig, env: DistEnv, seed: int, start_step: int,
@@ -232,7 +243,7 @@ def build_train_loader(cfg: DataConfig, env: DistEnv, seed: int, start_step: int
         sampler=sampler,
         num_workers=cfg.num_workers,
         pin_memory=env.device.type == "cuda",
-        worker_init_fn=_seed_worker,
+        worker_init_fn=_init_worker,
         generator=torch.Generator().manual_seed(derive_seed(seed, "loader", env.rank)),
         persistent_workers=False,
     )

@@ -24,7 +24,9 @@ is made, so a bad ``data.root`` or ``resume`` leaves nothing behind.
 
 SIGINT / SIGTERM (Ctrl-C, ``kill``): the step in progress completes, a checkpoint of it is
 written and :class:`TrainingInterrupted` is raised (the recipe prints the resume command
-and exits with 130 / 143); a second signal stops at once, keeping the last checkpoint.
+and exits with 130 / 143); a second signal stops at once, keeping the last checkpoint. The
+DataLoader workers ignore both, so a signal to the whole process group (``timeout``, a
+scheduler) stops the run the same way.
 
 Run directory (rank 0 writes it): ``config.yaml`` (the config as run), ``log.jsonl``
 (:mod:`liet.train.logging`), ``images/step_XXXXXXX.png`` (:mod:`liet.train.visuals`),

@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 import torch
@@ -263,6 +264,58 @@ def test_sigterm_stops_a_running_script_with_a_checkpoint(tiny_data, tmp_path):
     step = torch.load(run_dir / "checkpoints/resume.pt", weights_only=True)["step"]
     assert step >= 1 and step == read_log(run_dir / "log.jsonl")[-1]["step"]
     assert f"resume={run_dir}" in err.splitlines()[-1]
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_a_signal_to_the_process_group_spares_the_data_workers(tiny_data, tmp_path, signum):
+    """``timeout``, ``kill -- -PGID``, a batch scheduler or Ctrl-C signal every process of
+    the run, its DataLoader workers included: the run still finishes its step and saves."""
+    run_dir = tmp_path / "run"
+    cmd = [sys.executable, str(RECIPES / "usi3d.py"),
+           *tiny_overrides(tiny_data, run_dir, 1000, save_every=0, **{"data.num_workers": 1})]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, env=_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 240
+        while len(read_log(run_dir / "log.jsonl")) < 2 and time.monotonic() < deadline:
+            assert proc.poll() is None, proc.communicate()
+            time.sleep(0.2)
+        workers = _children(proc.pid)
+        assert workers, "the run started no DataLoader worker"
+        os.killpg(proc.pid, signum)
+        _, err = proc.communicate(timeout=240)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 128 + signum, err
+    name = signal.Signals(signum).name
+    assert f"{name}: training stopped after step" in err and "Traceback" not in err, err
+    step = torch.load(run_dir / "checkpoints/resume.pt", weights_only=True)["step"]
+    assert step >= 2 and step == read_log(run_dir / "log.jsonl")[-1]["step"]
+    deadline = time.monotonic() + 30  # the workers went with the run
+    while any(map(_running, workers)) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not any(map(_running, workers))
+
+
+def _stat(pid: int | str) -> list[str] | None:
+    """The fields of ``/proc/<pid>/stat`` after the command name (state, parent, ...), or
+    ``None`` for a process that is gone (Linux)."""
+    try:
+        return (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+
+
+def _children(pid: int) -> list[int]:
+    """The process ids whose parent is ``pid``."""
+    return [int(d.name) for d in Path("/proc").glob("[0-9]*")
+            if (f := _stat(d.name)) is not None and int(f[1]) == pid]
+
+
+def _running(pid: int) -> bool:
+    """Whether ``pid`` is a process that has not exited (a zombie has)."""
+    return (f := _stat(pid)) is not None and f[0] != "Z"
 
 
 def test_resume_auto_continues_the_newest_run(tiny_data, tmp_path):
