@@ -247,13 +247,8 @@ def test_sigterm_stops_a_running_script_with_a_checkpoint(tiny_data, tmp_path):
     run_dir = tmp_path / "run"
     cmd = [sys.executable, str(RECIPES / "usi3d.py"),
            *tiny_overrides(tiny_data, run_dir, 1000, save_every=0)]
-    proc = subprocess.Popen(cmd, cwd=tmp_path, env=_env(), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = _start_until_logged(cmd, tmp_path, run_dir, 1)
     try:
-        deadline = time.monotonic() + 240
-        while not read_log(run_dir / "log.jsonl") and time.monotonic() < deadline:
-            assert proc.poll() is None, proc.communicate()
-            time.sleep(0.2)
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=240)
     finally:
@@ -273,13 +268,8 @@ def test_a_signal_to_the_process_group_spares_the_data_workers(tiny_data, tmp_pa
     run_dir = tmp_path / "run"
     cmd = [sys.executable, str(RECIPES / "usi3d.py"),
            *tiny_overrides(tiny_data, run_dir, 1000, save_every=0, **{"data.num_workers": 1})]
-    proc = subprocess.Popen(cmd, cwd=tmp_path, env=_env(), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    proc = _start_until_logged(cmd, tmp_path, run_dir, 2, start_new_session=True)
     try:
-        deadline = time.monotonic() + 240
-        while len(read_log(run_dir / "log.jsonl")) < 2 and time.monotonic() < deadline:
-            assert proc.poll() is None, proc.communicate()
-            time.sleep(0.2)
         workers = _children(proc.pid)
         assert workers, "the run started no DataLoader worker"
         os.killpg(proc.pid, signum)
@@ -296,6 +286,18 @@ def test_a_signal_to_the_process_group_spares_the_data_workers(tiny_data, tmp_pa
     while any(map(_running, workers)) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert not any(map(_running, workers))
+
+
+def _start_until_logged(cmd: list[str], cwd: Path, run_dir: Path, steps: int,
+                        **popen: object) -> subprocess.Popen:
+    """Start a training command and wait until its ``log.jsonl`` holds ``steps`` records."""
+    proc = subprocess.Popen(cmd, cwd=cwd, env=_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, **popen)
+    deadline = time.monotonic() + 240
+    while len(read_log(run_dir / "log.jsonl")) < steps and time.monotonic() < deadline:
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.2)
+    return proc
 
 
 def _stat(pid: int | str) -> list[str] | None:
