@@ -69,6 +69,21 @@ class DistEnv:
         return self.rank == 0
 
 
+def _bind_default_group_arguments() -> None:
+    """Import ``torch.distributed.nn.functional`` while no process group exists.
+
+    Its functions take ``group=group.WORLD`` as a default argument, bound once, when the
+    module is first imported. ``torch._dynamo`` imports it, and torchvision (the VGG of
+    L_VGG) and ``torch.compile`` import ``torch._dynamo`` lazily, i.e. after the group was
+    made. Imported then, ten default arguments hold the live group: ``destroy_process_group``
+    cannot free it, gloo's three threads run on to interpreter exit, and there the group's
+    late teardown now and then aborts the process ("terminate called without an active
+    exception", exit -6, after the run finished and saved). Imported first, the defaults
+    bind the placeholder (``None``) and the group dies with ``destroy_distributed``.
+    """
+    import torch.distributed.nn.functional  # noqa: F401
+
+
 def init_distributed(device: str = "auto") -> DistEnv:
     """Join the torchrun process group if the environment says so; pick the device."""
     world = int(os.environ.get("WORLD_SIZE", "1"))
@@ -78,6 +93,7 @@ def init_distributed(device: str = "auto") -> DistEnv:
     if world <= 1:
         return DistEnv(device=dev)
     backend = "nccl" if dev.type == "cuda" else "gloo"
+    _bind_default_group_arguments()
     if not dist.is_initialized():
         kwargs = {"device_id": dev} if dev.type == "cuda" else {}
         dist.init_process_group(backend=backend, rank=rank, world_size=world, **kwargs)
