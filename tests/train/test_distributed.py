@@ -5,19 +5,23 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-from pathlib import Path
-
-import pytest
 
 # Each rank joins the group as the recipes do, then imports torchvision as L_VGG does (after
-# the group exists), trains nothing, leaves the group and lists its threads that are gloo's.
+# the group exists), names the functions whose default arguments hold the group, leaves the
+# group and lists its threads that are gloo's.
 _SCRIPT = """
 import os
+import inspect
 import torch
+import torch.distributed as dist
 from liet.train.distributed import all_reduce_mean, destroy_distributed, init_distributed
 
 env = init_distributed("cpu")
 import torchvision  # noqa: F401  (imports torch._dynamo, hence torch.distributed.nn.functional)
+import torch.distributed.nn.functional as fn
+holding = sorted(name for name, f in inspect.getmembers(fn, inspect.isfunction)
+                 if any(isinstance(d, dist.ProcessGroup) for d in f.__defaults__ or ()))
+print(f"rank {env.rank} defaults holding the group: {holding}")
 all_reduce_mean(env, torch.ones(2))
 destroy_distributed()
 names = [open(f"/proc/self/task/{t}/comm").read().strip() for t in os.listdir("/proc/self/task")]
@@ -25,10 +29,11 @@ print(f"rank {env.rank} gloo threads after destroy: {sorted(n for n in names if 
 """
 
 
-@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="lists threads through Linux /proc")
 def test_leaving_the_group_stops_its_threads_even_after_a_late_torchvision_import(tmp_path):
-    """destroy_distributed frees the group: no gloo thread runs on to interpreter exit, where
-    the group's late teardown used to abort a finished run now and then (exit -6)."""
+    """No default argument captures the live group, and destroy_distributed frees it: no gloo
+    thread runs on to interpreter exit, where the group's late teardown used to abort a
+    finished run now and then (exit -6). (Threads are listed through Linux's /proc, as the
+    recipe tests' process checks are.)"""
     script = tmp_path / "rank.py"
     script.write_text(_SCRIPT)
     env = {k: v for k, v in os.environ.items()
@@ -39,4 +44,5 @@ def test_leaving_the_group_stops_its_threads_even_after_a_late_torchvision_impor
                           capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, proc.stderr[-3000:]
     for rank in (0, 1):
+        assert f"rank {rank} defaults holding the group: []" in proc.stdout, proc.stdout
         assert f"rank {rank} gloo threads after destroy: []" in proc.stdout, proc.stdout
