@@ -98,14 +98,19 @@ def _store(path: Path, stamp: dict, results: dict) -> None:
 
 def score_model(model: Any, root: Path, device: str = "cpu") -> dict[str, Any]:
     """:func:`liet.eval.evaluate_model` on the test split, plus the LiDAR-path diagnostics
-    (``lidar_path/*``, without the per-mode ``lidar_fill/*``) for a model with a LiDAR path."""
+    (``lidar_path/*``, without the per-mode ``lidar_fill/*``) for a model with a LiDAR path
+    and the densifier's (``densifier/*``, :mod:`liet.eval.densifier`) for one with a
+    densification module."""
     import liet.eval
+    from liet.eval.densifier import densifier_diagnostics, has_densifier
     from liet.eval.lidar_path import has_lidar_path, lidar_path_diagnostics
 
     t0 = time.perf_counter()
     results = dict(liet.eval.evaluate_model(model, root, split="test", device=device))
     if has_lidar_path(model):
         results.update(lidar_path_diagnostics(model, root, "test", device=device, fill=False))
+    if has_densifier(model):
+        results.update(densifier_diagnostics(model, root, "test", device=device))
     results["eval_seconds"] = round(time.perf_counter() - t0, 1)
     return results
 

@@ -117,9 +117,11 @@ ENTRIES: list[Entry] = [
     # ... and with L_AA's schedule too: the quick preset's LIET
     _entry("liet_anchored_aa_schedule", "liet", [*ANCHORED, *SCHEDULE], headline=True,
            seeds=HEADLINE_SEEDS, base="liet_anchored"),
-    # IID-LI's intensity-consistency term, raw and instance-normalised
+    # IID-LI's LiDAR terms: intensity consistency instance-normalised or off, and the
+    # densification module trained by its own term only
     _entry("iid_li_ic_norm", "iid_li", ["loss.ic_normalize=true"], "iid_li_ic", base="iid_li"),
     _entry("iid_li_no_ic", "iid_li", ["loss.ic=0"], "iid_li_ic", base="iid_li"),
+    _entry("iid_li_dense_detach", "iid_li", ["loss.dense_detach=true"], "iid_li_ic", base="iid_li"),
     # Table 3: smoothness
     _paper_liet("liet_smooth", ["loss.smooth=1"], "table3", base="liet"),
     _entry("usi3d_no_smooth", "usi3d", ["loss.smooth=0"], "table3", base="usi3d"),

@@ -10,6 +10,8 @@
 - :func:`format_table`, :func:`write_json`, :func:`write_csv`: one row per model.
 - :func:`fit_threshold`: fit a Retinex baseline's threshold to judgments.
 - :mod:`liet.eval.iqa`: no-reference image quality (PIQE; ``liet iqa``).
+- :mod:`liet.eval.lidar_path`, :mod:`liet.eval.densifier`: diagnostics of LIET's LiDAR
+  path and of IID-LI's densification module (logged by the trainer, reported by ``liet eval``).
 
 Example:
     >>> import numpy as np

@@ -18,6 +18,7 @@ import liet
 from liet.cli import add_plugin_option, add_threads_option
 from liet.data.errors import DatasetError
 from liet.data.judgments import JudgmentFormatError
+from liet.eval.densifier import densifier_diagnostics, densifier_warnings, has_densifier
 from liet.eval.evaluate import NothingToScoreError, evaluate_model, list_split
 from liet.eval.lidar_path import has_lidar_path, lidar_path_diagnostics, lidar_path_warnings
 from liet.eval.report import format_table, write_csv, write_json
@@ -237,6 +238,11 @@ def _run(args: argparse.Namespace) -> int:
                 encoding=args.encoding, delta=args.delta,
                 reference_size=tuple(args.reference_size) if args.reference_size else "auto"))
             for warning in lidar_path_warnings(results[row]):
+                print(f"{_PROG}: {row}: warning: {warning}", file=sys.stderr)
+        if has_densifier(model) and (Path(args.data) / "lidar").is_dir():
+            # IID-LI: does its densification module fill the LiDAR better than nearest return?
+            results[row].update(densifier_diagnostics(model, args.data, args.split, device=device))
+            for warning in densifier_warnings(results[row]):
                 print(f"{_PROG}: {row}: warning: {warning}", file=sys.stderr)
         missing = {k: v for k, v in results[row].items() if k.endswith("missing") and v}
         if missing:

@@ -62,6 +62,12 @@ from torch import Tensor
 
 from liet.data import DatasetError, PairedDataset, domain_dataset
 from liet.eval import evaluate_model
+from liet.eval.densifier import (
+    DEFAULT_HOLDOUT,
+    densifier_diagnostics,
+    densifier_warnings,
+    has_densifier,
+)
 from liet.eval.lidar_path import (
     INVERTED_BELOW,
     has_lidar_path,
@@ -735,7 +741,8 @@ class GANTrainer:
             with self._side_rng():
                 result = evaluate_model(self.model, root, split or self.cfg.data.test_split,
                                         device=self.env.device, progress=progress)
-                warnings = self._lidar_path_diagnostics(result, root, split)
+                warnings = (self._lidar_path_diagnostics(result, root, split)
+                            + self._densifier_diagnostics(result, root, split))
             if log and self.logger is not None:
                 figures = {f"eval/{k}": float(v) for k, v in result.items()
                            if isinstance(v, (int, float)) and not isinstance(v, bool)}
@@ -768,6 +775,18 @@ class GANTrainer:
         if isinstance(aa, float) and math.isfinite(aa) and (not history or history[-1][0] != self.step):
             history.append((self.step, aa))
         return warnings
+
+    def _densifier_diagnostics(self, result: dict[str, Any], root: Path,
+                               split: str | None) -> list[str]:
+        """For a model with a densification module (IID-LI): add its figures to ``result``
+        and return the warnings (:mod:`liet.eval.densifier`); nothing for other models."""
+        if not has_densifier(self.model):
+            return []
+        holdout = getattr(getattr(self.objective, "cfg", None), "holdout", DEFAULT_HOLDOUT)
+        figures = densifier_diagnostics(self.model, root, split or self.cfg.data.test_split,
+                                        holdout=holdout, device=self.env.device)
+        result.update(figures)
+        return densifier_warnings(figures)
 
     def save_checkpoint(self) -> Path | None:
         """Write ``model.safetensors`` and ``resume.pt`` (rank 0; every rank must call it)."""

@@ -81,3 +81,4 @@ loss:                         # term weights by term name (0 removes a term) and
   dense: 1.0                  # densification: masked L1 on held-out observed points
   ic_normalize: false         # instance-normalise both maps per image before ic
   holdout: 0.2                # share of the observed LiDAR points hidden from the densifier for dense
+  dense_detach: false          # true: the main networks see the densified map detached: only dense trains the densifier

@@ -402,6 +402,7 @@ def test_the_driver_trains_scores_and_reports_end_to_end(judged_data, tmp_path, 
         scores = json.loads((run_dir / "eval_test.json").read_text())["results"]
         assert "balanced/whdr" in scores and "shadow_leakage" in scores
         assert ("lidar_path/rank_corr" in scores) == key.startswith("liet")
+        assert ("densifier/mae" in scores) == key.startswith("iid_li")
         curve = REPORT.read_curve(run_dir)
         assert sorted(curve) == [1, 2] and "balanced/whdr" in curve[2]
     for name in SCORES.BASELINES:

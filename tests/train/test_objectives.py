@@ -213,3 +213,22 @@ def test_visuals(name):
     for k, v in panels.items():
         assert v.shape[0] == 1 and v.shape[-2:] == (64, 64) and 0 <= v.min() <= v.max() <= 1, k
     assert set(masks) <= set(panels)
+
+
+@pytest.mark.parametrize("detach", [False, True])
+def test_iid_li_dense_detach_leaves_the_densifier_to_its_own_term(detach):
+    """Jointly trained, every I-domain term reaches the densification module through the
+    densified map; with ``dense_detach`` only the ``dense`` term does."""
+    model, obj = make("iid_li", dense_detach=detach)
+    terms = obj.generator_terms(model, batch(1))
+    others = sum(v for k, v in terms.items() if k != "dense")
+    params = list(model.densifier.parameters())
+    grads = torch.autograd.grad(others, params, allow_unused=True, retain_graph=True)
+    reached = any(g is not None and g.abs().sum() > 0 for g in grads)
+    assert reached is not detach
+    own = torch.autograd.grad(terms["dense"], params, allow_unused=True)
+    assert all(g is not None for g in own) and any(g.abs().sum() > 0 for g in own)
+    with torch.no_grad():  # the switch changes no value: only where gradients flow
+        torch.manual_seed(0)
+        x_i, x_i01, _ = obj.image_input(model, batch(1))
+        assert torch.allclose(x_i, model.prepare_image(*(batch(1)[k] for k in ("image", "lidar", "mask"))))

@@ -17,7 +17,11 @@ Decisions:
 - The main networks see the densification of *all* observed points, exactly as at
   inference; the held-out densification is a second, separate pass of the small U-Net
   (about 1 % of an iteration's compute). Both passes are trained jointly with the model:
-  the I-domain terms reach the densifier through the first pass.
+  the I-domain terms reach the densifier through the first pass. With ``dense_detach``
+  the first pass enters the main networks detached, so only the ``dense`` term trains the
+  module: jointly trained, the image reconstruction (weight 100, its target built from the
+  same pass) outweighs ``dense`` (weight 1), and the quick preset's densifier unlearns the
+  interpolation (measured: README, "IID-LI's densification").
 - Domain I's network input and its [0, 1] reconstruction target are built from one
   densifier pass: ``x_I01 = cat(RGB, model.densify(lidar, mask, RGB))`` and
   ``x_I = model.to_network(x_I01)``, which is what ``model.prepare_image`` computes
@@ -49,6 +53,7 @@ class IIDLILossConfig(USI3DLossConfig):
     dense: float = 1.0
     ic_normalize: bool = False
     holdout: float = 0.2
+    dense_detach: bool = False
 
     def weights(self) -> dict[str, float]:
         return {k: getattr(self, k) for k in IIDLIObjective.GENERATOR_TERMS}
@@ -73,6 +78,8 @@ class IIDLIObjective(USI3DObjective):
     def image_input(self, model: IntrinsicModel, batch: dict[str, Any]) -> tuple[Tensor, Tensor, Terms]:
         image, lidar, mask = batch["image"], batch["lidar"], batch["mask"]
         dense = model.densify(lidar, mask, image)
+        if self.cfg.dense_detach:
+            dense = dense.detach()
         x_I01 = torch.cat([image, dense], 1)
         extra: Terms = {}
         if self.active("dense"):

@@ -1,0 +1,153 @@
+"""Diagnostics of IID-LI's densification module: does it fill the LiDAR map it is given?
+
+IID-LI's main networks read the LiDAR intensity densified by a small U-Net
+(:meth:`liet.models.IntrinsicModel.densify`). The module is trained on the task these
+figures score: a share of the observed returns is hidden from its input, and it is scored
+on them. The same is done here on a split, against the simplest densifier there is, each
+hidden return filled from its nearest kept return:
+
+===============================  ==========================================================
+``densifier/mae``                mean absolute error of the module on the hidden returns
+``densifier/mae_nearest``        the same for nearest-kept-return fill
+``densifier/corr``               Pearson correlation of the module's values with the hidden
+                                 returns (pooled over the split; 1: follows them)
+``densifier/corr_nearest``       the same for nearest-kept-return fill
+``densifier/points``             hidden returns scored
+===============================  ==========================================================
+
+The figures need no ground truth beyond the LiDAR itself, so they hold for every sensor.
+:func:`densifier_warnings` reports a module that fills worse than the nearest return. The
+trainer logs the figures at every evaluation of a model with a densifier and prints the
+warnings; ``liet eval`` reports them for such checkpoints.
+
+Example:
+    >>> import liet
+    >>> from liet.eval.densifier import densifier_warnings
+    >>> densifier_warnings({"densifier/mae": 0.13, "densifier/mae_nearest": 0.02,
+    ...                     "densifier/corr": -0.3, "densifier/corr_nearest": 0.9})[0][:60]
+    'the densification module fills hidden LiDAR returns worse th'
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from scipy.ndimage import distance_transform_edt
+from torch import nn
+
+from liet.data.paired import PairedDataset
+
+__all__ = ["has_densifier", "densifier_diagnostics", "densifier_warnings", "DEFAULT_HOLDOUT"]
+
+#: Share of each image's observed returns hidden from the module (IID-LI's ``loss.holdout``).
+DEFAULT_HOLDOUT = 0.2
+
+
+def has_densifier(model: nn.Module) -> bool:
+    """Whether ``model`` densifies its LiDAR input (IID-LI)."""
+    return getattr(model, "densifier", None) is not None and hasattr(model, "densify")
+
+
+def _nearest_fill(values: np.ndarray, kept: np.ndarray) -> np.ndarray:
+    """Every pixel filled from its nearest kept pixel (``values`` and ``kept``: (H, W))."""
+    idx = distance_transform_edt(~kept, return_distances=False, return_indices=True)
+    return values[idx[0], idx[1]]
+
+
+def _pearson(a: np.ndarray, b: np.ndarray) -> float:
+    if a.size < 2 or a.std() == 0 or b.std() == 0:
+        return float("nan")
+    return float(np.corrcoef(a, b)[0, 1])
+
+
+@torch.no_grad()
+def densifier_diagnostics(
+    model: nn.Module,
+    root: str | os.PathLike,
+    split: str | None = "test",
+    *,
+    holdout: float = DEFAULT_HOLDOUT,
+    seed: int = 0,
+    device: str | torch.device = "cpu",
+) -> dict[str, float]:
+    """The figures of the module docstring for ``model``'s densifier on ``root``'s ``split``.
+
+    Args:
+        model: a model with a densification module (:func:`has_densifier`), e.g. ``iid_li``.
+        root: paired dataset folder (``image/``, ``lidar/``, ``mask/``).
+        split: split name, or ``None`` for every image.
+        holdout: share of each image's observed returns hidden from the module, in (0, 1).
+        seed: seeds which returns are hidden (image ``i`` uses ``seed + i``): the same
+            returns for every model scored with the same seed.
+        device: where the model runs.
+
+    Returns:
+        name -> value; NaN figures where no image has two or more observed returns.
+
+    Raises:
+        ValueError: a model without densifier, or ``holdout`` outside (0, 1).
+    """
+    if not has_densifier(model):
+        raise ValueError(f"{type(model).__name__} has no densification module: no diagnostics")
+    if not 0.0 < holdout < 1.0:
+        raise ValueError(f"holdout must be in (0, 1), got {holdout}")
+    data = PairedDataset(Path(root), split, ground_truth=False)
+    was_training = model.training
+    model.eval()
+    pred, near, target = [], [], []
+    try:
+        for i in range(len(data)):
+            item = data[i]
+            mask = item["mask"][0] > 0.5
+            if int(mask.sum()) < 2:
+                continue
+            g = torch.Generator().manual_seed(seed + i)
+            held = mask & (torch.rand(mask.shape, generator=g) < holdout)
+            kept = mask & ~held
+            if not held.any() or not kept.any():
+                continue
+            kept_f = kept[None, None].to(torch.float32)
+            lidar = item["lidar"][None].to(torch.float32)
+            dense = model.densify((lidar * kept_f).to(device), kept_f.to(device),
+                                  item["image"][None].to(device))
+            values = item["lidar"][0].numpy()
+            held_np = held.numpy()
+            pred.append(dense[0, 0].float().cpu().numpy()[held_np])
+            near.append(_nearest_fill(values, kept.numpy())[held_np])
+            target.append(values[held_np])
+    finally:
+        model.train(was_training)
+    if not target:
+        nan = float("nan")
+        return {"densifier/mae": nan, "densifier/mae_nearest": nan, "densifier/corr": nan,
+                "densifier/corr_nearest": nan, "densifier/points": 0.0}
+    p, n, t = (np.concatenate(x).astype(np.float64) for x in (pred, near, target))
+    return {
+        "densifier/mae": float(np.abs(p - t).mean()),
+        "densifier/mae_nearest": float(np.abs(n - t).mean()),
+        "densifier/corr": _pearson(p, t),
+        "densifier/corr_nearest": _pearson(n, t),
+        "densifier/points": float(t.size),
+    }
+
+
+def densifier_warnings(figures: Mapping[str, Any]) -> list[str]:
+    """One-line warnings for :func:`densifier_diagnostics`' figures (empty when all is well):
+    a module that fills hidden returns worse than the nearest kept return does."""
+    mae, mae_nn = figures.get("densifier/mae"), figures.get("densifier/mae_nearest")
+    if not all(isinstance(v, float) and math.isfinite(v) for v in (mae, mae_nn)):
+        return []
+    if mae <= mae_nn:  # type: ignore[operator]
+        return []
+    corr = figures.get("densifier/corr", float("nan"))
+    return [f"the densification module fills hidden LiDAR returns worse than their nearest "
+            f"kept return (densifier/mae {mae:.3f} against {mae_nn:.3f}, correlation "
+            f"{corr:+.2f}): the main networks read a poorer LiDAR map than a nearest-return "
+            "fill (jointly trained, the image terms can outweigh loss.dense: "
+            "loss.dense_detach=true trains it by its own term only)"]
