@@ -55,6 +55,13 @@ LIDAR_METRICS: list[tuple[str, str]] = [
     ("lidar_path/balanced/whdr", "x_RL WHDR balanced"),
     ("lidar_path/shadow_leakage", "x_RL leakage"),
 ]
+#: IID-LI's densification module on held-out returns (:mod:`liet.eval.densifier`).
+DENSIFIER_METRICS: list[tuple[str, str]] = [
+    ("densifier/mae", "densifier MAE"),
+    ("densifier/mae_nearest", "nearest-return MAE"),
+    ("densifier/corr", "densifier corr."),
+    ("densifier/corr_nearest", "nearest-return corr."),
+]
 #: The learning-curve figures (logged by the trainer at every test evaluation).
 CURVE_METRICS: list[tuple[str, str]] = [
     ("balanced/whdr", "balanced WHDR"),
@@ -398,6 +405,14 @@ def results_table(mode: str, entries: Sequence[Entry], summary: Mapping[str, dic
     return "\n".join(lines)
 
 
+def densifier_table(entries: Sequence[Entry], summary: Mapping[str, dict]) -> str:
+    """The densifier figures of the entries that have them (IID-LI's); empty when none."""
+    heads = ["entry", "n", *(label for _, label in DENSIFIER_METRICS)]
+    rows = [_row([e.name, _n(s), *(format_stat(s["metrics"].get(k)) for k, _ in DENSIFIER_METRICS)])
+            for e in entries if (s := summary.get(e.name)) and "densifier/mae" in s["metrics"]]
+    return "\n".join([_row(heads), "|" + "---|" * len(heads), *rows]) if rows else ""
+
+
 def curves_tables(mode: str, entries: Sequence[Entry], runs: Sequence[Run]
                   ) -> tuple[str, list[dict[str, Any]]]:
     """Markdown: for each curve metric, the seed-mean test figure at each evaluation, and
@@ -486,6 +501,13 @@ def render_markdown(*, command: str, modes: Sequence[str], entries: Sequence[Ent
         md += [f"## Sensor mode `{mode}`", "",
                results_table(mode, entries, summary.get(mode, {}), baselines.get(mode, {}),
                              lidar_fill.get(mode), lidar_path_entries), ""]
+        dens = densifier_table(entries, summary.get(mode, {}))
+        if dens:
+            md += [f"### IID-LI's densification module (`{mode}`)", "",
+                   "On the test split, a fifth of each image's returns hidden from the module "
+                   "(seeded): its mean absolute error and correlation there, against each "
+                   "hidden return filled from its nearest kept one (`liet.eval.densifier`).",
+                   "", dens, ""]
         text, v = curves_tables(mode, entries, runs)
         verdicts += v
         if text:

@@ -4,7 +4,8 @@ IID-LI's main networks read the LiDAR intensity densified by a small U-Net
 (:meth:`liet.models.IntrinsicModel.densify`). The module is trained on the task these
 figures score: a share of the observed returns is hidden from its input, and it is scored
 on them. The same is done here on a split, against the simplest densifier there is, each
-hidden return filled from its nearest kept return:
+hidden return filled from its nearest kept return
+(:func:`liet.eval.lidar_path.nearest_return_fill`):
 
 ===============================  ==========================================================
 ``densifier/mae``                mean absolute error of the module on the hidden returns
@@ -38,10 +39,10 @@ from typing import Any
 
 import numpy as np
 import torch
-from scipy.ndimage import distance_transform_edt
 from torch import nn
 
 from liet.data.paired import PairedDataset
+from liet.eval.lidar_path import nearest_return_fill
 
 __all__ = ["has_densifier", "densifier_diagnostics", "densifier_warnings", "DEFAULT_HOLDOUT"]
 
@@ -52,12 +53,6 @@ DEFAULT_HOLDOUT = 0.2
 def has_densifier(model: nn.Module) -> bool:
     """Whether ``model`` densifies its LiDAR input (IID-LI)."""
     return getattr(model, "densifier", None) is not None and hasattr(model, "densify")
-
-
-def _nearest_fill(values: np.ndarray, kept: np.ndarray) -> np.ndarray:
-    """Every pixel filled from its nearest kept pixel (``values`` and ``kept``: (H, W))."""
-    idx = distance_transform_edt(~kept, return_distances=False, return_indices=True)
-    return values[idx[0], idx[1]]
 
 
 def _pearson(a: np.ndarray, b: np.ndarray) -> float:
@@ -119,7 +114,7 @@ def densifier_diagnostics(
             values = item["lidar"][0].numpy()
             held_np = held.numpy()
             pred.append(dense[0, 0].float().cpu().numpy()[held_np])
-            near.append(_nearest_fill(values, kept.numpy())[held_np])
+            near.append(nearest_return_fill(values, kept.numpy())[held_np])
             target.append(values[held_np])
     finally:
         model.train(was_training)

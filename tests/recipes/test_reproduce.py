@@ -323,6 +323,36 @@ def test_tables_render_with_missing_runs(tmp_path):
     assert "half the range" in md and verdicts == []
 
 
+def test_the_densifier_table_lists_the_entries_with_a_densifier(tmp_path):
+    entries = REPRODUCE.select_entries("usi3d,iid_li,iid_li_dense_detach", None)
+    runs = RUNS.plan(entries, tmp_path, ["ideal"], ["ideal"], None, 1)
+    train = {"steps": 8, "iters": 8, "seconds": 90.0, "device": "cpu", "threads": 1,
+             "parallel_jobs": 1}
+    figures = {"balanced/whdr": 0.25, "densifier/mae_nearest": 0.023,
+               "densifier/corr_nearest": 0.84, "train": train}
+    key = {(r.entry.name, r.seed): r.key for r in runs}
+    scores = {key[("iid_li", 0)]: {**figures, "densifier/mae": 0.119, "densifier/corr": -0.28},
+              key[("iid_li", 1)]: {**figures, "densifier/mae": 0.125, "densifier/corr": -0.38},
+              key[("iid_li_dense_detach", 0)]: {**figures, "densifier/mae": 0.03,
+                                                "densifier/corr": 0.8},
+              key[("usi3d", 0)]: {"balanced/whdr": 0.3, "train": train}}
+    summary = REPORT.summarize(entries, runs, scores, ["ideal"])
+    md, _ = REPORT.render_markdown(
+        command="c", modes=["ideal"], entries=entries, runs=runs, summary=summary,
+        baselines={}, lidar_fill={}, checks=[])
+    section = md.split("### IID-LI's densification module (`ideal`)")[1].split("##")[0]
+    rows = [line for line in section.splitlines() if line.startswith("| ") and "---" not in line]
+    assert rows[0].startswith("| entry | n | densifier MAE | nearest-return MAE |")
+    assert rows[1] == "| iid_li | 2/3 | 0.122 ± 0.003 | 0.023 ± 0.000 | -0.330 ± 0.050 | 0.840 ± 0.000 |"
+    assert rows[2].startswith("| iid_li_dense_detach | 1 | 0.030 | 0.023 | 0.800 |")
+    assert len(rows) == 3  # not USI3D, which has no densifier
+    del scores[key[("iid_li", 0)]], scores[key[("iid_li", 1)]], scores[key[("iid_li_dense_detach", 0)]]
+    summary = REPORT.summarize(entries, runs, scores, ["ideal"])
+    md, _ = REPORT.render_markdown(command="c", modes=["ideal"], entries=entries, runs=runs,
+                                   summary=summary, baselines={}, lidar_fill={}, checks=[])
+    assert "densification module" not in md
+
+
 def test_scores_are_cached_until_the_checkpoint_changes(tiny_data, tmp_path, monkeypatch):
     import liet
 
