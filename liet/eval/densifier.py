@@ -17,16 +17,18 @@ hidden return filled from its nearest kept return
 ===============================  ==========================================================
 
 The figures need no ground truth beyond the LiDAR itself, so they hold for every sensor.
-:func:`densifier_warnings` reports a module that fills worse than the nearest return. The
+:func:`densifier_warnings` reports a module whose values run against the hidden returns or
+hardly follow them. The
 trainer logs the figures at every evaluation of a model with a densifier and prints the
 warnings; ``liet eval`` reports them for such checkpoints.
 
 Example:
-    >>> import liet
     >>> from liet.eval.densifier import densifier_warnings
     >>> densifier_warnings({"densifier/mae": 0.13, "densifier/mae_nearest": 0.02,
-    ...                     "densifier/corr": -0.3, "densifier/corr_nearest": 0.9})[0][:60]
-    'the densification module fills hidden LiDAR returns worse th'
+    ...                     "densifier/corr": -0.3})[0].split(":")[0]
+    'the densification module runs against the LiDAR returns hidden from it (densifier/corr -0.30, MAE 0.130; nearest-return fill 0.020)'
+    >>> densifier_warnings({"densifier/corr": 0.85})  # follows them: no warning
+    []
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ import torch
 from torch import nn
 
 from liet.data.paired import PairedDataset
-from liet.eval.lidar_path import nearest_return_fill
+from liet.eval.lidar_path import INVERTED_BELOW, UNINFORMATIVE_BELOW, nearest_return_fill
 
 __all__ = ["has_densifier", "densifier_diagnostics", "densifier_warnings", "DEFAULT_HOLDOUT"]
 
@@ -134,15 +136,19 @@ def densifier_diagnostics(
 
 def densifier_warnings(figures: Mapping[str, Any]) -> list[str]:
     """One-line warnings for :func:`densifier_diagnostics`' figures (empty when all is well):
-    a module that fills hidden returns worse than the nearest kept return does."""
-    mae, mae_nn = figures.get("densifier/mae"), figures.get("densifier/mae_nearest")
-    if not all(isinstance(v, float) and math.isfinite(v) for v in (mae, mae_nn)):
+    a module whose values run against the hidden returns (correlation below
+    :data:`~liet.eval.lidar_path.INVERTED_BELOW`) or hardly follow them (below
+    :data:`~liet.eval.lidar_path.UNINFORMATIVE_BELOW`), the thresholds of LIET's LiDAR path.
+    A module that follows them but misses more than nearest-return fill is not warned about:
+    on scan-line LiDAR nearest fill is a strong filler (MAE 0.023 on the embedded test split)."""
+    corr = figures.get("densifier/corr")
+    if not isinstance(corr, float) or not math.isfinite(corr) or corr >= UNINFORMATIVE_BELOW:
         return []
-    if mae <= mae_nn:  # type: ignore[operator]
-        return []
-    corr = figures.get("densifier/corr", float("nan"))
-    return [f"the densification module fills hidden LiDAR returns worse than their nearest "
-            f"kept return (densifier/mae {mae:.3f} against {mae_nn:.3f}, correlation "
-            f"{corr:+.2f}): the main networks read a poorer LiDAR map than a nearest-return "
-            "fill (jointly trained, the image terms can outweigh loss.dense: "
-            "loss.dense_detach=true trains it by its own term only)"]
+    what = "runs against" if corr < INVERTED_BELOW else "hardly follows"
+    mae, mae_nn = figures.get("densifier/mae", float("nan")), figures.get(
+        "densifier/mae_nearest", float("nan"))
+    return [f"the densification module {what} the LiDAR returns hidden from it (densifier/corr "
+            f"{corr:+.2f}, MAE {mae:.3f}; nearest-return fill {mae_nn:.3f}): the main networks "
+            "read a LiDAR map poorer than a nearest-return fill (trained jointly, the image "
+            "terms can outweigh loss.dense; loss.dense_detach=true trains it by its own term "
+            "only)"]

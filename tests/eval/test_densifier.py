@@ -74,7 +74,17 @@ def test_an_oracle_densifier_beats_nearest_fill_and_an_inverted_one_is_warned_ab
     # the same held-out returns (seeded per image), so the nearest-fill figures agree
     assert inverted["densifier/mae_nearest"] == oracle["densifier/mae_nearest"]
     (warning,) = densifier_warnings(inverted)
-    assert "worse than their nearest kept return" in warning and "loss.dense_detach=true" in warning
+    assert "runs against the LiDAR returns" in warning and "loss.dense_detach=true" in warning
+    assert "densifier/corr -1.00" in warning
+
+
+def test_warnings_follow_the_lidar_path_thresholds():
+    near = {"densifier/mae": 0.05, "densifier/mae_nearest": 0.023}
+    assert densifier_warnings({**near, "densifier/corr": 0.85}) == []  # follows, misses more
+    (w,) = densifier_warnings({**near, "densifier/corr": 0.1})
+    assert "hardly follows" in w
+    (w,) = densifier_warnings({**near, "densifier/corr": -0.3})
+    assert "runs against" in w and "MAE 0.050; nearest-return fill 0.023" in w
 
 
 def test_a_real_densifier_is_scored_in_eval_mode_and_deterministically(blocks):
@@ -96,7 +106,7 @@ def test_bad_calls_name_the_problem(blocks):
         densifier_diagnostics(usi3d, root)
     with pytest.raises(ValueError, match="holdout must be in"):
         densifier_diagnostics(_iid_li(), root, holdout=1.0)
-    assert densifier_warnings({"densifier/mae": float("nan"), "densifier/mae_nearest": 0.1}) == []
+    assert densifier_warnings({"densifier/corr": float("nan"), "densifier/mae_nearest": 0.1}) == []
 
 
 def test_training_iid_li_logs_the_densifier_figures(tmp_path_factory, tmp_path):
