@@ -21,7 +21,7 @@ Decisions:
   the first pass enters the main networks detached, so only the ``dense`` term trains the
   module: jointly trained, the image reconstruction (weight 100, its target built from the
   same pass) outweighs ``dense`` (weight 1), and the quick preset's densifier unlearns the
-  interpolation (measured: README, "IID-LI's densification").
+  interpolation (measured: README, "What the study shows", item 13).
 - Domain I's network input and its [0, 1] reconstruction target are built from one
   densifier pass: ``x_I01 = cat(RGB, model.densify(lidar, mask, RGB))`` and
   ``x_I = model.to_network(x_I01)``, which is what ``model.prepare_image`` computes
