@@ -13,10 +13,10 @@ otherwise idle machine:
 - **conv forward**: the quick presets' convolution shapes (``CONV_SHAPES``: batch 1,
   channels_last, ``dtype``), forward only, one thread and every core.
 
-Each figure is the best of 4 rounds (GFLOP counted as 2 x multiply-adds). Prints one JSON
-object; ``--json`` also writes it. Example (the 2-core AMD EPYC, AVX2, fp32, idle):
-``{"matmul": {"1 thread": 83.7, "2 threads": 156.1, "two 1-thread processes": [79.5, 78.3]},
-...}``.
+Each figure is the best of 4 rounds (GFLOP counted as 2 x multiply-adds; three significant
+digits). Prints one JSON object; ``--json`` also writes it. Example (the 2-core AMD EPYC,
+AVX2, fp32, idle): ``{"matmul": {"1 thread": 83.7, "2 threads": 156.0, "two 1-thread processes":
+[79.5, 78.3]}, ...}``.
 """
 
 from __future__ import annotations
@@ -85,6 +85,11 @@ def measure(size: int, dtype: str, pair: bool = True) -> dict:
         torch.set_num_threads(cores)
 
 
+def _figure(gflops: float) -> float:
+    """A rate to three significant digits: a loaded core's tiny rate is not reported as 0."""
+    return float(f"{gflops:.3g}")
+
+
 def _measure(size: int, dtype: str, pair: bool, cores: int) -> dict:
     counts = [1] if cores == 1 else [1, cores]
 
@@ -92,15 +97,15 @@ def _measure(size: int, dtype: str, pair: bool, cores: int) -> dict:
         return f"{n} thread{'s' if n > 1 else ''}"
 
     res: dict = {"dtype": dtype, "size": size, "cores": cores, "load_before": os.getloadavg()[0]}
-    res["matmul"] = {label(n): round(matmul_gflops(size, dtype, n), 1) for n in counts}
+    res["matmul"] = {label(n): _figure(matmul_gflops(size, dtype, n)) for n in counts}
     if pair:
         cmd = [sys.executable, str(Path(__file__).resolve()), "--dtype", dtype, "--size",
                str(size), "--matmul-one-thread"]
         procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True) for _ in range(2)]
-        res["matmul"]["two 1-thread processes"] = [round(float(p.communicate()[0]), 1)
+        res["matmul"]["two 1-thread processes"] = [_figure(float(p.communicate()[0]))
                                                    for p in procs]
     res["conv forward"] = {
-        f"{ci}->{co} {k}x{k} @{hw}": {label(n): round(conv_gflops(ci, co, k, hw, dtype, n), 1)
+        f"{ci}->{co} {k}x{k} @{hw}": {label(n): _figure(conv_gflops(ci, co, k, hw, dtype, n))
                                       for n in counts}
         for ci, co, k, hw in CONV_SHAPES}
     res["load_after"] = os.getloadavg()[0]

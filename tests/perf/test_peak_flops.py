@@ -29,6 +29,12 @@ def test_reports_every_kernel_on_one_thread_every_core_and_side_by_side(tmp_path
     assert all(v > 0 for v in figures)
 
 
+def test_rates_keep_three_significant_digits():
+    """A preempted two-thread team on a loaded core runs at a tiny rate, not at 0."""
+    assert PEAK._figure(83.71) == 83.7 and PEAK._figure(156.14) == 156.0
+    assert PEAK._figure(0.0123456) == 0.0123 and PEAK._figure(0.0123456) > 0
+
+
 def test_flop_count_is_two_per_multiply_add(monkeypatch):
     seconds = []
     monkeypatch.setattr(PEAK, "_best_seconds", lambda fn, repeats: seconds.append(1) or 1.0)
