@@ -12,7 +12,7 @@ from torch import nn
 
 import liet
 from liet.eval.densifier import densifier_diagnostics, densifier_warnings, has_densifier
-from tests.train._helpers import TINY_MODEL, tiny_dataset, tiny_overrides
+from tests.train._helpers import TINY_MODEL, tiny_dataset, tiny_overrides, train_tiny
 
 H, W = 32, 48
 
@@ -110,18 +110,9 @@ def test_bad_calls_name_the_problem(blocks):
 
 
 def test_training_iid_li_logs_the_densifier_figures(tmp_path_factory, tmp_path):
-    from liet.train import GANTrainer, get_method
-
     data = tiny_dataset(tmp_path_factory)
-    cfg = get_method("iid_li").load_config(
-        overrides=tiny_overrides(data, tmp_path / "run", iters=2, eval_every=2, save_every=0))
-    trainer = GANTrainer(cfg, get_method("iid_li"))
-    trainer.setup()
-    try:
-        trainer.train()
-    finally:
-        trainer.cleanup()
-    records = [json.loads(line) for line in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
+    run = tmp_path / "run"
+    records = train_tiny("iid_li", tiny_overrides(data, run, iters=2, eval_every=2, save_every=0), run)
     (evals,) = [r for r in records if "eval/densifier/mae" in r]
     assert evals["step"] == 2 and evals["eval/densifier/points"] > 0
     assert "eval/densifier/mae_nearest" in evals and "eval/densifier/corr" in evals

@@ -62,3 +62,19 @@ def train_tiny_liet(data_root: Path, run_dir: Path, monkeypatch) -> tuple[list[d
         trainer.cleanup()
     records = [json.loads(x) for x in (run_dir / "log.jsonl").read_text().splitlines()]
     return records, lines, trainer
+
+
+def train_tiny(method: str, overrides: list[str], run_dir: Path) -> list[dict]:
+    """Train ``method`` with the config ``overrides`` (whose ``run_dir`` is ``run_dir``) in
+    this process, then return the records of the run's ``log.jsonl``."""
+    import json
+
+    from liet.train import GANTrainer, get_method
+
+    trainer = GANTrainer(get_method(method).load_config(overrides=overrides), get_method(method))
+    trainer.setup()
+    try:
+        trainer.train()
+    finally:
+        trainer.cleanup()
+    return [json.loads(x) for x in (run_dir / "log.jsonl").read_text().splitlines()]

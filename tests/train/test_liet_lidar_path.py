@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import fields
 
 import pytest
 import torch
 
 import liet
-from liet.train import GANTrainer, get_method
+from liet.train import get_method
 from liet.train.objectives import LIETLossConfig, LIETObjective
-from tests.train._helpers import CONFIGS, TINY_MODEL, train_tiny_liet
+from tests.train._helpers import CONFIGS, TINY_MODEL, train_tiny, train_tiny_liet
 
 ALL_OFF = {"adv": 0.0, "img": 0.0, "sty": 0.0, "cnt": 0.0, "kld": 0.0, "vgg": 0.0,
            "phy": 0.0, "aa": 0.0, "smooth": 0.0, "anchor": 0.0}
@@ -108,18 +107,11 @@ def test_paper_preset_is_eq9_exactly():
 
 
 def test_training_logs_lidar_path_diagnostics(tiny_data, tmp_path):
-    cfg = get_method("liet").load_config(overrides=[
+    records = train_tiny("liet", [
         "iters=2", "device=cpu", "threads=1", "progress=false", "log_every=1", "image_every=0",
         "eval_every=2", "save_every=0", f"run_dir={tmp_path / 'run'}", f"data.root={tiny_data}",
         "data.crop=64", "loss.vgg=0", "loss.anchor=100", "loss.aa_start=1",
-        *[f"model.{k}={v}" for k, v in TINY_MODEL.items()]])
-    trainer = GANTrainer(cfg, get_method("liet"))
-    trainer.setup()
-    try:
-        trainer.train()
-    finally:
-        trainer.cleanup()
-    records = [json.loads(line) for line in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
+        *[f"model.{k}={v}" for k, v in TINY_MODEL.items()]], tmp_path / "run")
     terms = [r for r in records if "g/total" in r]
     assert "g/aa" not in terms[0] and "g/aa" in terms[1]  # aa_start=1
     assert all("g/anchor" in r for r in terms)
