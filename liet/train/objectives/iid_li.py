@@ -15,13 +15,17 @@ and smoothness terms use the RGB part. Two terms are added:
 Decisions:
 
 - The main networks see the densification of *all* observed points, exactly as at
-  inference; the held-out densification is a second, separate pass of the small U-Net
-  (about 1 % of an iteration's compute). Both passes are trained jointly with the model:
-  the I-domain terms reach the densifier through the first pass. With ``dense_detach``
-  the first pass enters the main networks detached, so only the ``dense`` term trains the
-  module: jointly trained, the image reconstruction (weight 100, its target built from the
-  same pass) outweighs ``dense`` (weight 1), and the quick preset's densifier unlearns the
-  interpolation (measured: README, "What the study shows", item 13).
+  inference; the held-out densification is a second, separate pass of the U-Net. The
+  module's three passes per iteration (one in the D step, two with their backward in the
+  G step; 3.9 GFLOP per forward at crop 128, ``benchmarks/bench.py``'s per-call figures)
+  cost about 27 GFLOP: 1.6 % of the paper-size iteration's 1,658 GFLOP, 20 % of the
+  quick preset's 136 (``benchmarks/flops.py``). Both passes are trained jointly with the
+  model: the I-domain terms reach the densifier through the first pass. With
+  ``dense_detach`` the first pass enters the main networks detached, so only the
+  ``dense`` term trains the module: jointly trained, the image reconstruction (weight
+  100, its target built from the same pass) outweighs ``dense`` (weight 1), and the
+  quick preset's densifier unlearns the interpolation (measured: README, "What the study
+  shows", item 13).
 - Domain I's network input and its [0, 1] reconstruction target are built from one
   densifier pass: ``x_I01 = cat(RGB, model.densify(lidar, mask, RGB))`` and
   ``x_I = model.to_network(x_I01)``, which is what ``model.prepare_image`` computes
