@@ -1,4 +1,4 @@
-"""Shared test settings: offline hub, one thread, deterministic seeds."""
+"""Shared test settings: offline hub, one thread, deterministic seeds, the tiny dataset."""
 
 from __future__ import annotations
 
@@ -17,3 +17,19 @@ torch.set_num_threads(1)
 def _seed():
     torch.manual_seed(0)
     yield
+
+
+@pytest.fixture(autouse=True)
+def _keep_torch_threads():
+    """Recipes run in-process set torch's thread count (threads=1): restore it."""
+    n = torch.get_num_threads()
+    yield
+    torch.set_num_threads(n)
+
+
+@pytest.fixture(scope="session")
+def tiny_data(tmp_path_factory):
+    """The tiny synthetic dataset of ``tests.train._helpers.tiny_dataset`` (made once)."""
+    from tests.train._helpers import tiny_dataset
+
+    return tiny_dataset(tmp_path_factory)

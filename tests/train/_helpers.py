@@ -1,8 +1,10 @@
-"""Shared by tests/train and tests/recipes: a tiny dataset, tiny models, tiny runs."""
+"""Shared by tests/train, tests/recipes and others: a tiny dataset, a random batch, tiny runs."""
 
 from __future__ import annotations
 
 from pathlib import Path
+
+import torch
 
 REPO = Path(__file__).resolve().parents[2]
 RECIPES = REPO / "recipes"
@@ -13,6 +15,20 @@ TINY_MODEL = {"dim": 8, "style_dim": 4, "mlp_dim": 16, "n_layer": 3, "n_res": 1,
               "dis_dim": 8, "densifier_width": 8}
 
 _DATASET: Path | None = None
+
+
+def random_batch(b: int = 2, size: int = 64) -> dict[str, torch.Tensor]:
+    """A seeded random training batch: image, sparse LiDAR (30 % observed) and its mask,
+    and the two unpaired domain images; each ``(b, C, size, size)`` in [0, 1]."""
+    g = torch.Generator().manual_seed(0)
+    mask = (torch.rand(b, 1, size, size, generator=g) < 0.3).float()
+    return {
+        "image": torch.rand(b, 3, size, size, generator=g),
+        "lidar": torch.rand(b, 1, size, size, generator=g) * mask,
+        "mask": mask,
+        "domain_albedo": torch.rand(b, 3, size, size, generator=g),
+        "domain_shade": torch.rand(b, 3, size, size, generator=g),
+    }
 
 
 def tiny_dataset(tmp_path_factory) -> Path:

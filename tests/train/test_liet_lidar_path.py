@@ -5,27 +5,14 @@ from __future__ import annotations
 from dataclasses import fields
 
 import pytest
-import torch
 
 import liet
 from liet.train import get_method
 from liet.train.objectives import LIETLossConfig, LIETObjective
-from tests.train._helpers import CONFIGS, TINY_MODEL, train_tiny, train_tiny_liet
+from tests.train._helpers import CONFIGS, TINY_MODEL, random_batch, train_tiny, train_tiny_liet
 
 ALL_OFF = {"adv": 0.0, "img": 0.0, "sty": 0.0, "cnt": 0.0, "kld": 0.0, "vgg": 0.0,
            "phy": 0.0, "aa": 0.0, "smooth": 0.0, "anchor": 0.0}
-
-
-def batch(b: int = 2, size: int = 64) -> dict[str, torch.Tensor]:
-    g = torch.Generator().manual_seed(0)
-    mask = (torch.rand(b, 1, size, size, generator=g) < 0.3).float()
-    return {
-        "image": torch.rand(b, 3, size, size, generator=g),
-        "lidar": torch.rand(b, 1, size, size, generator=g) * mask,
-        "mask": mask,
-        "domain_albedo": torch.rand(b, 3, size, size, generator=g),
-        "domain_shade": torch.rand(b, 3, size, size, generator=g),
-    }
 
 
 def grads_by_part(model) -> dict[str, bool]:
@@ -44,7 +31,7 @@ def grads_by_part(model) -> dict[str, bool]:
 def one_term(term: str, **switches):
     model = liet.create_model("liet", **TINY_MODEL)
     obj = LIETObjective(LIETLossConfig(**{**ALL_OFF, term: 1.0}, vgg_pretrained=False, **switches))
-    total, logs = obj.generator_loss(model, batch())
+    total, logs = obj.generator_loss(model, random_batch())
     assert set(logs) == {term}
     total.backward()
     return grads_by_part(model)
@@ -64,7 +51,7 @@ def test_aa_still_trains_the_image_path_only():
 
 def test_anchor_is_zero_for_a_path_that_reproduces_the_intensity():
     obj = LIETObjective(LIETLossConfig(**{**ALL_OFF, "anchor": 1.0}, vgg_pretrained=False))
-    b = batch()
+    b = random_batch()
     gray = b["lidar"].expand(-1, 3, -1, -1)
     assert obj.anchor_loss(0.5 * gray + 0.2, b["lidar"], b["mask"]) < 1e-3
     assert obj.anchor_loss(1 - gray, b["lidar"], b["mask"]) > 1.0  # inverted: large
@@ -82,7 +69,7 @@ def test_aa_schedule_factor():
 def test_scheduled_aa_is_skipped_then_ramped_into_the_total():
     model = liet.create_model("liet", **TINY_MODEL)
     obj = LIETObjective(LIETLossConfig(vgg_pretrained=False, vgg=0.0, aa_start=5, aa_ramp=2))
-    b = batch()
+    b = random_batch()
     obj.step = 4
     total, logs = obj.generator_loss(model, b)
     assert "aa" not in logs and "aa" not in obj.generator_term_names
@@ -166,7 +153,7 @@ def test_data_lidar_selects_the_embedded_sensor_mode(monkeypatch, tmp_path):
 def test_lidar_gamma_compares_in_linear_light():
     """With lidar_gamma the anchor sees albedo ** gamma: an albedo that is the intensity's
     gamma encoding (L ** (1 / 2.2)) is then a perfect match, not a bent one."""
-    b = batch()
+    b = random_batch()
     lidar, mask = b["lidar"], b["mask"]
     encoded = (lidar ** (1 / 2.2)).expand(-1, 3, -1, -1)
     as_stored = LIETObjective(LIETLossConfig(**{**ALL_OFF, "anchor": 1.0}, vgg_pretrained=False))

@@ -19,19 +19,7 @@ from liet.train.objectives import (
     VGGWeightsError,
     check_vgg_weights,
 )
-from tests.train._helpers import TINY_MODEL
-
-
-def batch(b: int = 2, size: int = 64) -> dict[str, torch.Tensor]:
-    g = torch.Generator().manual_seed(0)
-    mask = (torch.rand(b, 1, size, size, generator=g) < 0.3).float()
-    return {
-        "image": torch.rand(b, 3, size, size, generator=g),
-        "lidar": torch.rand(b, 1, size, size, generator=g) * mask,
-        "mask": mask,
-        "domain_albedo": torch.rand(b, 3, size, size, generator=g),
-        "domain_shade": torch.rand(b, 3, size, size, generator=g),
-    }
+from tests.train._helpers import TINY_MODEL, random_batch
 
 
 def make(name: str, **loss):
@@ -60,7 +48,7 @@ EXPECTED = {
 @pytest.mark.parametrize("name", ["usi3d", "iid_li", "liet"])
 def test_terms_are_finite_and_named(name):
     model, obj = make(name)
-    b = batch()
+    b = random_batch()
     d_total, d_terms = obj.discriminator_loss(model, b)
     g_total, g_terms = obj.generator_loss(model, b)
     assert set(obj.generator_term_names) == set(EXPECTED[name]) == set(g_terms)
@@ -83,7 +71,7 @@ def test_step_diagnostics_split_the_adversarial_terms_by_translation(name):
     """diag/d_adv/<translation> and diag/g_adv/<translation>: one per fake the
     discriminators score, each a non-negative loss, summing to d/adv and g/adv."""
     model, obj = make(name)
-    b = batch()
+    b = random_batch()
     assert not any("_adv/" in k for k in obj.step_diagnostics())  # nothing before a step
     _, d_terms = obj.discriminator_loss(model, b)
     _, g_terms = obj.generator_loss(model, b)
@@ -101,7 +89,7 @@ def test_step_diagnostics_split_the_adversarial_terms_by_translation(name):
 @pytest.mark.parametrize("name", ["usi3d", "iid_li", "liet"])
 def test_discriminator_step_builds_no_generator_graph(name):
     model, obj = make(name)
-    d_total, _ = obj.discriminator_loss(model, batch(1))
+    d_total, _ = obj.discriminator_loss(model, random_batch(1))
     d_total.backward()
     assert all(p.grad is None for p in model.generator_parameters())
     assert any(p.grad is not None for p in model.discriminator_parameters())
@@ -111,14 +99,14 @@ def test_liet_without_ilc_leaves_d_l_and_d_i_unused():
     model, obj = make("liet", ilc=False, aa=0.0, smooth=1.0)
     assert set(obj.generator_term_names) == {"adv", "img", "sty", "cnt", "kld", "vgg", "phy",
                                              "smooth"}
-    d_total, _ = obj.discriminator_loss(model, batch(1))
+    d_total, _ = obj.discriminator_loss(model, random_batch(1))
     d_total.backward()
     for d in ("L", "I"):
         assert all(p.grad is None for p in model.discriminators[d].parameters())
     for d in ("R", "S"):
         assert all(p.grad is not None for p in model.discriminators[d].parameters())
     model.zero_grad(set_to_none=True)
-    g_total, terms = obj.generator_loss(model, batch(1))
+    g_total, terms = obj.generator_loss(model, random_batch(1))
     assert "aa" not in terms
     g_total.backward()
     # without the ILC paths nothing decodes x_LI or x_IL: the L-style mapping's I code is unused
@@ -148,7 +136,7 @@ def _count_encodings(model, monkeypatch):
 @pytest.mark.parametrize("name, n_encodings", [("usi3d", 9), ("iid_li", 9), ("liet", 10)])
 def test_each_encoding_is_computed_once(name, n_encodings, monkeypatch):
     model, obj = make(name)
-    b = batch(1)
+    b = random_batch(1)
     calls = _count_encodings(model, monkeypatch)
     obj.generator_loss(model, b)
     assert len(calls) == n_encodings  # inputs + one re-encoding per translation
@@ -159,7 +147,7 @@ def test_kld_compares_with_the_domain_samples_styles(monkeypatch):
     from liet.losses import KLDLoss
 
     model, obj = make("liet")
-    b = batch(1)
+    b = random_batch(1)
     seen = []
     monkeypatch.setattr(KLDLoss, "forward", lambda self, pairs, ref=None: seen.append(pairs)
                         or torch.zeros(()))
@@ -174,7 +162,7 @@ def test_kld_compares_with_the_domain_samples_styles(monkeypatch):
 
 def test_iid_li_image_input_is_prepare_image():
     model, obj = make("iid_li")
-    b = batch(1)
+    b = random_batch(1)
     with torch.no_grad():
         x_i, x_i01, extra = obj.image_input(model, b)
         assert torch.allclose(x_i, model.prepare_image(b["image"], b["lidar"], b["mask"]))
@@ -208,7 +196,7 @@ def test_vgg_weights_are_required_for_the_pretrained_loss(tmp_path, monkeypatch)
 @pytest.mark.parametrize("name", ["usi3d", "iid_li", "liet"])
 def test_visuals(name):
     model, obj = make(name)
-    panels, masks = obj.visuals(model, batch(1))
+    panels, masks = obj.visuals(model, random_batch(1))
     assert {"input", "albedo", "shade", "lidar"} <= set(panels)
     for k, v in panels.items():
         assert v.shape[0] == 1 and v.shape[-2:] == (64, 64) and 0 <= v.min() <= v.max() <= 1, k
@@ -220,7 +208,7 @@ def test_iid_li_dense_detach_leaves_the_densifier_to_its_own_term(detach):
     """Jointly trained, every I-domain term reaches the densification module through the
     densified map; with ``dense_detach`` only the ``dense`` term does."""
     model, obj = make("iid_li", dense_detach=detach)
-    terms = obj.generator_terms(model, batch(1))
+    terms = obj.generator_terms(model, random_batch(1))
     others = sum(v for k, v in terms.items() if k != "dense")
     params = list(model.densifier.parameters())
     grads = torch.autograd.grad(others, params, allow_unused=True, retain_graph=True)
@@ -230,5 +218,5 @@ def test_iid_li_dense_detach_leaves_the_densifier_to_its_own_term(detach):
     assert all(g is not None for g in own) and any(g.abs().sum() > 0 for g in own)
     with torch.no_grad():  # the switch changes no value: only where gradients flow
         torch.manual_seed(0)
-        x_i, x_i01, _ = obj.image_input(model, batch(1))
-        assert torch.allclose(x_i, model.prepare_image(*(batch(1)[k] for k in ("image", "lidar", "mask"))))
+        x_i, x_i01, _ = obj.image_input(model, random_batch(1))
+        assert torch.allclose(x_i, model.prepare_image(*(random_batch(1)[k] for k in ("image", "lidar", "mask"))))
