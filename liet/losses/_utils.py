@@ -203,3 +203,21 @@ def check_mask(mask: object, name: str, like: Tensor, *patterns: Sequence[Dim]) 
         mask = mask.to(like.dtype)
     check_shape(mask, name, *patterns)
     return mask
+
+
+#: An albedo compared with a LiDAR-path albedo: RGB or gray.
+ALBEDO_PATTERNS = (("B", 3, "H", "W"), ("B", 1, "H", "W"))
+
+
+def check_albedo_pair(albedo_from_image: object, albedo_from_lidar: object, mask: object) -> Tensor:
+    """Check the inputs of an albedo alignment (L_AA) and return the mask as a tensor.
+
+    ``albedo_from_image`` and ``albedo_from_lidar``: the same shape, ``(B, 3, H, W)`` or
+    ``(B, 1, H, W)``; ``mask``: ``(B, 1, H, W)`` over the same batch and pixels.
+    """
+    check_shape(albedo_from_image, "albedo_from_image", *ALBEDO_PATTERNS)
+    check_shape(albedo_from_lidar, "albedo_from_lidar", *ALBEDO_PATTERNS)
+    check_same_shape(albedo_from_image, albedo_from_lidar, "albedo_from_image", "albedo_from_lidar")
+    mask = check_mask(mask, "mask", albedo_from_image, ("B", 1, "H", "W"))
+    check_batch_spatial(albedo_from_image, mask, "albedo_from_image", "mask")
+    return mask

@@ -32,11 +32,8 @@ from torch import Tensor, nn
 
 from liet.losses._utils import (
     Reduction,
-    check_batch_spatial,
-    check_mask,
+    check_albedo_pair,
     check_reduction,
-    check_same_shape,
-    check_shape,
     instance_normalize,
     masked_reduce,
     reduce,
@@ -44,7 +41,6 @@ from liet.losses._utils import (
 
 __all__ = ["AlbedoAlignmentLoss", "albedo_alignment_loss"]
 
-_ALBEDO = (("B", 3, "H", "W"), ("B", 1, "H", "W"))
 
 
 def albedo_alignment_loss(
@@ -96,11 +92,7 @@ def albedo_alignment_loss(
     check_reduction(reduction)
     if not eps > 0:
         raise ValueError(f"eps must be positive, got {eps}")
-    check_shape(albedo_from_image, "albedo_from_image", *_ALBEDO)
-    check_shape(albedo_from_lidar, "albedo_from_lidar", *_ALBEDO)
-    check_same_shape(albedo_from_image, albedo_from_lidar, "albedo_from_image", "albedo_from_lidar")
-    mask = check_mask(mask, "mask", albedo_from_image, ("B", 1, "H", "W"))
-    check_batch_spatial(albedo_from_image, mask, "albedo_from_image", "mask")
+    mask = check_albedo_pair(albedo_from_image, albedo_from_lidar, mask)
 
     maps = []
     for albedo in (albedo_from_image, albedo_from_lidar.detach()):

@@ -34,17 +34,13 @@ from torch import Tensor, nn
 
 from liet.losses._utils import (
     Reduction,
-    check_batch_spatial,
-    check_mask,
+    check_albedo_pair,
     check_reduction,
-    check_same_shape,
-    check_shape,
 )
 
 __all__ = ["LocalAlbedoAlignmentLoss", "local_albedo_alignment_loss", "neighbour_offsets"]
 
 LocalMode = Literal["ratio", "flat"]
-_ALBEDO = (("B", 3, "H", "W"), ("B", 1, "H", "W"))
 
 
 def neighbour_offsets(radius: int) -> list[tuple[int, int]]:
@@ -123,11 +119,7 @@ def local_albedo_alignment_loss(
         if not v > 0:
             raise ValueError(f"{name} must be positive, got {v}")
     offsets = neighbour_offsets(radius)
-    check_shape(albedo_from_image, "albedo_from_image", *_ALBEDO)
-    check_shape(albedo_from_lidar, "albedo_from_lidar", *_ALBEDO)
-    check_same_shape(albedo_from_image, albedo_from_lidar, "albedo_from_image", "albedo_from_lidar")
-    mask = check_mask(mask, "mask", albedo_from_image, ("B", 1, "H", "W"))
-    check_batch_spatial(albedo_from_image, mask, "albedo_from_image", "mask")
+    mask = check_albedo_pair(albedo_from_image, albedo_from_lidar, mask)
 
     logs = []
     for albedo in (albedo_from_image, albedo_from_lidar.detach()):
