@@ -122,6 +122,8 @@ ENTRIES: list[Entry] = [
     _entry("iid_li_ic_norm", "iid_li", ["loss.ic_normalize=true"], "iid_li_ic", base="iid_li"),
     _entry("iid_li_no_ic", "iid_li", ["loss.ic=0"], "iid_li_ic", base="iid_li"),
     _entry("iid_li_dense_detach", "iid_li", ["loss.dense_detach=true"], "iid_li_ic", base="iid_li"),
+    # ... and replaced by nearest-return fill (no parameters): what a densifier can give
+    _entry("iid_li_nearest_fill", "iid_li", ["model.densifier=nearest"], "iid_li_ic", base="iid_li"),
     # Table 3: smoothness
     _paper_liet("liet_smooth", ["loss.smooth=1"], "table3", base="liet"),
     _entry("usi3d_no_smooth", "usi3d", ["loss.smooth=0"], "table3", base="usi3d"),

@@ -5,7 +5,7 @@ IID-LI's main networks read the LiDAR intensity densified by a small U-Net
 figures score: a share of the observed returns is hidden from its input, and it is scored
 on them. The same is done here on a split, against the simplest densifier there is, each
 hidden return filled from its nearest kept return
-(:func:`liet.eval.lidar_path.nearest_return_fill`):
+(:func:`liet.models.densifier.nearest_return_fill`):
 
 ===============================  ==========================================================
 ``densifier/mae``                mean absolute error of the module on the hidden returns
@@ -45,7 +45,8 @@ import torch
 from torch import nn
 
 from liet.data.paired import PairedDataset
-from liet.eval.lidar_path import INVERTED_BELOW, UNINFORMATIVE_BELOW, nearest_return_fill
+from liet.eval.lidar_path import INVERTED_BELOW, UNINFORMATIVE_BELOW
+from liet.models.densifier import nearest_return_fill
 
 __all__ = ["has_densifier", "densifier_diagnostics", "densifier_warnings", "DEFAULT_HOLDOUT"]
 

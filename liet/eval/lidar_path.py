@@ -39,7 +39,6 @@ from typing import Any
 import kornia
 import numpy as np
 import torch
-from scipy.ndimage import distance_transform_edt
 from scipy.stats import spearmanr
 from torch import Tensor, nn
 
@@ -47,6 +46,7 @@ from liet.data.paired import PairedDataset
 from liet.eval.evaluate import evaluate_model
 from liet.losses import AlbedoAlignmentLoss
 from liet.models.base import DecompositionModel
+from liet.models.densifier import nearest_return_fill
 
 __all__ = [
     "LidarFillAlbedo",
@@ -97,15 +97,6 @@ class LidarPathAlbedo(DecompositionModel):
         codes = m.map_style("L", style)
         return (m.from_network(m.decode("R", content, codes["R"])),
                 m.from_network(m.decode("S", content, codes["S"])))
-
-
-def nearest_return_fill(lidar: np.ndarray, mask: np.ndarray, floor: float = 1e-3) -> np.ndarray:
-    """Each pixel of a sparse ``(H, W)`` intensity map takes the value of its nearest return
-    (``mask`` True); clipped to ``[floor, 1]``. An empty mask gives 0.5 everywhere."""
-    if not mask.any():
-        return np.full(lidar.shape, 0.5, np.float32)
-    _, (ii, jj) = distance_transform_edt(~mask, return_indices=True)
-    return np.clip(lidar[ii, jj], floor, 1.0).astype(np.float32)
 
 
 class LidarFillAlbedo(DecompositionModel):

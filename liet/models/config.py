@@ -44,7 +44,7 @@ from liet._typecheck import ValueTypeError, fit_value, type_name
 from ._registry import DENSIFIERS, DISCRIMINATORS, ENCODERS, GENERATORS, MAPPINGS, Registry
 from ._value_range import INPUT_RANGES
 
-__all__ = ["SLOTS", "ModelConfig", "check_choice", "check_min", "config_error"]
+__all__ = ["SLOTS", "ModelConfig", "check_choice", "check_min", "config_error", "unused_part_options"]
 
 #: slot -> (registry, default part), in the order parts are built and keys are composed.
 SLOTS: dict[str, tuple[Registry, str]] = {
@@ -199,6 +199,37 @@ class ModelConfig:
     def to_dict(self) -> dict[str, Any]:
         """Every key and value (JSON-able: what a checkpoint stores)."""
         return dataclasses.asdict(self)
+
+
+def unused_part_options(overrides: Mapping[str, Any]) -> dict[str, str]:
+    """Keys of ``overrides`` that no selected part declares but another registered part of
+    a slot does: ``{key: "<kind> '<part>'"}``. E.g. ``densifier_width`` (an option of
+    densifier ``unet``) beside ``densifier="nearest"``: a preset's option of the part a
+    command line swapped out, not a typo. Slots naming an unregistered part are skipped
+    (:meth:`ModelConfig.from_overrides` reports them).
+
+    Example:
+        >>> unused_part_options({"densifier": "nearest", "densifier_width": 8, "dim": 16})
+        {'densifier_width': "densifier 'unet'"}
+    """
+    selected = {slot: overrides.get(slot, default) for slot, (_, default) in SLOTS.items()}
+    used = {f.name for f in dataclasses.fields(ModelConfig)}
+    for slot, part in selected.items():
+        registry = SLOTS[slot][0]
+        if isinstance(part, str) and part in registry and registry.options(part) is not None:
+            used |= {f.name for f in dataclasses.fields(registry.options(part))}
+    out: dict[str, str] = {}
+    for key in overrides:
+        if key in used:
+            continue
+        for slot, (registry, _) in SLOTS.items():
+            owners = [name for name in registry.list() if name != selected[slot]
+                      and registry.options(name) is not None
+                      and key in {f.name for f in dataclasses.fields(registry.options(name))}]
+            if owners:
+                out[key] = f"{registry.kind} {owners[0]!r}"
+                break
+    return out
 
 
 @functools.cache

@@ -31,6 +31,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import os
+import sys
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,6 +41,7 @@ import yaml
 
 from liet._typecheck import ValueTypeError, describe, fit_value
 from liet.models import input_requirements, model_config
+from liet.models.config import unused_part_options
 
 from .checkpoint import atomic_write_text
 
@@ -236,7 +238,10 @@ class ModelSection:
     ``ModelSection.bind("liet")`` is the annotation a method's config class gives ``model``;
     the loader hands the section's mapping to :meth:`from_config`, which checks it with
     :func:`liet.models.model_config` against the parts it names and returns the model's
-    :class:`~liet.models.ModelConfig` (errors name ``model.<key>``).
+    :class:`~liet.models.ModelConfig` (errors name ``model.<key>``). An option of a
+    registered part the section does not select (a preset's ``densifier_width`` after
+    ``model.densifier=nearest`` on the command line) is dropped with a notice on stderr
+    (:func:`liet.models.config.unused_part_options`); any other unknown key is an error.
     """
 
     model: ClassVar[str]
@@ -256,6 +261,11 @@ class ModelSection:
         """The checked config of ``value`` (a mapping of model keys); :class:`ConfigError`."""
         if not isinstance(value, dict):
             raise ConfigError(f"{key}: expected a mapping (section), got {describe(value)}")
+        unused = unused_part_options(value)
+        for sub, owner in unused.items():
+            print(f"[liet] notice: {key}.{sub} is an option of {owner}, which this config does "
+                  "not use: ignored", file=sys.stderr)
+        value = {k: v for k, v in value.items() if k not in unused}
         try:
             return model_config(cls.model, value)
         except (TypeError, ValueError, KeyError) as e:

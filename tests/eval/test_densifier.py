@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import cv2
 import numpy as np
@@ -62,15 +63,15 @@ def _iid_li(maps=None):
 def test_an_oracle_densifier_beats_nearest_fill_and_an_inverted_one_is_warned_about(blocks):
     root, full = blocks
     oracle = densifier_diagnostics(_iid_li([full["a"], full["b"]]), root)
-    assert oracle["densifier/mae"] == pytest.approx(0.0, abs=1e-6)
-    assert oracle["densifier/corr"] == pytest.approx(1.0, abs=1e-6)
+    assert oracle["densifier/mae"] == pytest.approx(0.0, abs=1e-9)
+    assert oracle["densifier/corr"] == pytest.approx(1.0, abs=1e-9)
     # nearest fill misses only where the nearest kept return lies in another block
     assert 0 < oracle["densifier/mae_nearest"] < 0.1 and oracle["densifier/corr_nearest"] > 0.8
     assert oracle["densifier/points"] == pytest.approx(0.2 * 0.6 * 2 * H * W, rel=0.25)
     assert densifier_warnings(oracle) == []
 
     inverted = densifier_diagnostics(_iid_li([1 - full["a"], 1 - full["b"]]), root)
-    assert inverted["densifier/corr"] == pytest.approx(-1.0, abs=1e-6)
+    assert inverted["densifier/corr"] == pytest.approx(-1.0, abs=1e-9)
     # the same held-out returns (seeded per image), so the nearest-fill figures agree
     assert inverted["densifier/mae_nearest"] == oracle["densifier/mae_nearest"]
     (warning,) = densifier_warnings(inverted)
@@ -136,3 +137,18 @@ def test_liet_eval_reports_the_densifier_of_an_iid_li_checkpoint(tmp_path_factor
         assert key in iid_li_row and key not in rows["retinex"]
     err = capsys.readouterr().err
     assert err.count("warning: TEST WARNING") == 1  # once, for the IID-LI row only
+
+
+def test_iid_li_trains_with_the_nearest_densifier(tmp_path_factory, tmp_path):
+    """The parameter-free control: the run trains, logs its (constant-graph) dense term and
+    scores its densifier as nearest fill scores (the same figures)."""
+    data = tiny_dataset(tmp_path_factory)
+    run = tmp_path / "run"
+    over = [o for o in tiny_overrides(data, run, iters=2, eval_every=2, save_every=2)
+            if not o.startswith("model.densifier_width=")]
+    records = train_tiny("iid_li", [*over, "model.densifier=nearest"], run)
+    (evals,) = [r for r in records if "eval/densifier/mae" in r]
+    assert evals["eval/densifier/mae"] == pytest.approx(evals["eval/densifier/mae_nearest"], abs=1e-9)
+    assert all(math.isfinite(r["g/dense"]) for r in records if "g/dense" in r)
+    model = liet.load_model(run / "checkpoints" / "model.safetensors")
+    assert model.config["densifier"] == "nearest"

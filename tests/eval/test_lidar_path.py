@@ -16,7 +16,6 @@ from liet.eval.lidar_path import (
     has_lidar_path,
     lidar_path_diagnostics,
     lidar_path_warnings,
-    nearest_return_fill,
     rank_correlation,
 )
 from tests.train._helpers import TINY_MODEL, tiny_dataset
@@ -67,18 +66,6 @@ def test_rank_correlation_constructed():
     assert rank_correlation(a, a**3, mask) == pytest.approx(1.0)  # ranks, not values
     assert math.isnan(rank_correlation(a, a, torch.zeros(16, 16)))
     assert math.isnan(rank_correlation(torch.ones(16, 16), a, mask))
-
-
-def test_nearest_return_fill():
-    import numpy as np
-
-    lidar = np.zeros((5, 5), np.float32)
-    mask = np.zeros((5, 5), bool)
-    lidar[0, 0], mask[0, 0] = 0.2, True
-    lidar[4, 4], mask[4, 4] = 0.8, True
-    out = nearest_return_fill(lidar, mask)
-    assert out[1, 0] == pytest.approx(0.2) and out[3, 4] == pytest.approx(0.8)
-    assert (nearest_return_fill(lidar, np.zeros_like(mask)) == 0.5).all()
 
 
 def test_has_lidar_path():

@@ -52,7 +52,7 @@ def test_unknown_name_lists_valid_ones():
         MODELS.build("no_such_model")
     with pytest.raises(KeyError, match="unknown encoder 'x'"):
         ENCODERS.get("x")
-    with pytest.raises(KeyError, match="densifier: unknown densifier 'x'; valid names: unet"):
+    with pytest.raises(KeyError, match="densifier: unknown densifier 'x'; valid names: nearest, unet"):
         liet.create_model("iid_li", densifier="x")
 
 
@@ -64,7 +64,7 @@ def test_public_entry_points():
     parts = list_parts()
     assert "munit_content" in parts["encoder"] and "munit_style" in parts["encoder"]
     assert "adain_decoder" in GENERATORS.list()
-    assert parts["densifier"] == ["unet"] and "unet" in DENSIFIERS
+    assert parts["densifier"] == ["nearest", "unet"] and "unet" in DENSIFIERS
 
 
 def test_unknown_override_names_the_key():
