@@ -17,6 +17,10 @@ hidden return filled from its nearest kept return
 ===============================  ==========================================================
 
 The figures need no ground truth beyond the LiDAR itself, so they hold for every sensor.
+:class:`DensifiedLidarAlbedo` asks the other question, with ground truth: how well does the
+densified map itself order the judged pairs when used as the albedo (the LiDAR channel's
+worth to the main networks; :class:`liet.eval.lidar_path.LidarFillAlbedo` is the same for
+nearest-return fill; ``benchmarks/densified_albedo.py`` reports both).
 :func:`densifier_warnings` reports a module whose values run against the hidden returns or
 hardly follow them. The trainer logs the figures at every evaluation of a model with a
 densifier and prints the warnings; ``liet eval`` reports them for such checkpoints. Their
@@ -46,9 +50,11 @@ from torch import nn
 
 from liet.data.paired import PairedDataset
 from liet.eval.lidar_path import INVERTED_BELOW, UNINFORMATIVE_BELOW
+from liet.models.base import DecompositionModel
 from liet.models.densifier import nearest_return_fill
 
-__all__ = ["has_densifier", "densifier_diagnostics", "densifier_warnings", "DEFAULT_HOLDOUT"]
+__all__ = ["DEFAULT_HOLDOUT", "DensifiedLidarAlbedo", "densifier_diagnostics", "densifier_warnings",
+           "has_densifier"]
 
 #: Share of each image's observed returns hidden from the module (IID-LI's ``loss.holdout``).
 DEFAULT_HOLDOUT = 0.2
@@ -134,6 +140,30 @@ def densifier_diagnostics(
         "densifier/corr_nearest": _pearson(n, t),
         "densifier/points": float(t.size),
     }
+
+
+class DensifiedLidarAlbedo(DecompositionModel):
+    """A model's densified LiDAR map used as a gray albedo; shade = image / albedo.
+
+    Wraps a model with a densifier (:func:`has_densifier`): albedo ``(B, 3, H, W)`` is
+    ``model.densify(lidar, mask, image)`` (floored at 1e-3) repeated on three channels,
+    shade the image divided by it, clipped to [0, 1]. Scored with
+    :func:`liet.eval.evaluate_model`, it tells how well the map the main networks read orders
+    the judged pairs by itself.
+    """
+
+    needs_lidar = True
+
+    def __init__(self, model: nn.Module) -> None:
+        super().__init__()
+        if not has_densifier(model):
+            raise ValueError(f"{type(model).__name__} has no densification module")
+        self.model = model
+        self.size_multiple = getattr(model, "size_multiple", 1)  # padded as the model pads
+
+    def _decompose(self, image: torch.Tensor, lidar: torch.Tensor, mask: torch.Tensor):
+        albedo = self.model.densify(lidar, mask, image).clamp(1e-3, 1.0).expand(-1, 3, -1, -1)
+        return albedo.contiguous(), (image / albedo).clamp(0, 1)
 
 
 def densifier_warnings(figures: Mapping[str, Any]) -> list[str]:

@@ -152,3 +152,26 @@ def test_iid_li_trains_with_the_nearest_densifier(tmp_path_factory, tmp_path):
     assert all(math.isfinite(r["g/dense"]) for r in records if "g/dense" in r)
     model = liet.load_model(run / "checkpoints" / "model.safetensors")
     assert model.config["densifier"] == "nearest"
+
+
+def test_the_nearest_densifier_as_an_albedo_scores_as_nearest_fill(tmp_path_factory, tmp_path, capsys):
+    """benchmarks/densified_albedo.py: IID-LI with the nearest densifier densifies exactly as
+    nearest-return fill does, so its map used as the albedo gets the fill's figures; the
+    U-Net's map gets others."""
+    from benchmarks.densified_albedo import densified_albedo_figures, main
+
+    data = tiny_dataset(tmp_path_factory)
+    opts = {k: v for k, v in TINY_MODEL.items() if k != "densifier_width"}
+    nearest, unet = tmp_path / "nearest.safetensors", tmp_path / "unet.safetensors"
+    liet.save_model(liet.create_model("iid_li", densifier="nearest", **opts), nearest)
+    liet.save_model(_iid_li(), unet)
+    rows = densified_albedo_figures(data, [nearest, unet])
+    fill = rows["nearest-return fill"]
+    assert math.isfinite(fill["all/whdr"])  # two tiny test scenes: no balanced set
+    assert rows[str(nearest)] == pytest.approx(fill, nan_ok=True)
+    assert rows[str(unet)] != pytest.approx(fill, nan_ok=True)
+    assert set(rows) == {"nearest-return fill", str(nearest), f"{nearest} (model)", str(unet),
+                         f"{unet} (model)"}
+    main([str(data), str(nearest)])
+    out = capsys.readouterr().out
+    assert out.startswith("| albedo | balanced/whdr |") and "| nearest-return fill |" in out
