@@ -406,9 +406,11 @@ def results_table(mode: str, entries: Sequence[Entry], summary: Mapping[str, dic
 
 
 def densifier_table(entries: Sequence[Entry], summary: Mapping[str, dict]) -> str:
-    """The densifier figures of the entries that have them (IID-LI's); empty when none."""
+    """The densifier figures of the entries that have them (IID-LI's); empty when none. ``n``:
+    the runs that have them (of those planned)."""
     heads = ["entry", "n", *(label for _, label in DENSIFIER_METRICS)]
-    rows = [_row([e.name, _n(s), *(format_stat(s["metrics"].get(k)) for k, _ in DENSIFIER_METRICS)])
+    rows = [_row([e.name, _n({**s, "n": s["metrics"]["densifier/mae"]["n"]}),
+                  *(format_stat(s["metrics"].get(k)) for k, _ in DENSIFIER_METRICS)])
             for e in entries if (s := summary.get(e.name)) and "densifier/mae" in s["metrics"]]
     return "\n".join([_row(heads), "|" + "---|" * len(heads), *rows]) if rows else ""
 

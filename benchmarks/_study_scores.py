@@ -5,7 +5,8 @@ scored once on the test split and cached (used by ``benchmarks/reproduce.py``).
   mode it was trained on) with :func:`liet.eval.evaluate_model`, plus, for a model with a
   LiDAR path (LIET), :func:`liet.eval.lidar_path.lidar_path_diagnostics` (``lidar_path/*``).
   Cached in ``<run>/eval_test.json`` with a stamp (the dataset's test-split digests and
-  the checkpoint's size and modification time): a rerun scores only what changed.
+  the checkpoint's size and modification time): a rerun scores only what changed. A cache
+  written before the densifier figures existed gets them added (nothing else rescored).
 - The baselines ignore the LiDAR, and the test images, ground truth and judgments are the
   same in every mode (only ``lidar/`` differs; :func:`scene_digest` checks it): they are
   scored once per distinct set of test scenes, in ``<out>/baselines/<name>.json``.
@@ -115,6 +116,14 @@ def score_model(model: Any, root: Path, device: str = "cpu") -> dict[str, Any]:
     return results
 
 
+def _has_densifier(method: str) -> bool:
+    """Whether the registered training ``method``'s model has a densification module."""
+    from liet.models import MODELS
+    from liet.train.methods import get_method
+
+    return bool(MODELS.options(get_method(method).model).arch.densifier)
+
+
 def score_runs(runs: Sequence[Run], roots: Mapping[str, Path], digests: Mapping[str, dict],
                device: str = "cpu") -> dict[str, dict]:
     """Scores of the finished ``runs`` by :attr:`Run.key` (cached; module docstring),
@@ -136,6 +145,14 @@ def score_runs(runs: Sequence[Run], roots: Mapping[str, Path], digests: Mapping[
             results = score_model(liet.load_model(ckpt), root, device)
             _store(cache, stamp, results)
             print(f"[score] {run.key}: {_brief(results)}", flush=True)
+        elif "densifier/mae" not in results and _has_densifier(run.entry.method):
+            # scored before the densifier figures existed: add them, keep the rest
+            from liet.eval.densifier import densifier_diagnostics
+
+            results = {**results, **densifier_diagnostics(liet.load_model(ckpt), root, "test",
+                                                          device=device)}
+            _store(cache, stamp, results)
+            print(f"[score] {run.key}: densifier figures added", flush=True)
         out[run.key] = {**results, "train": done}
     return out
 

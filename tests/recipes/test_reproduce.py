@@ -387,6 +387,27 @@ def test_scores_are_cached_until_the_checkpoint_changes(tiny_data, tmp_path, mon
     assert len(calls) == 3, "another dataset is re-scored"
 
 
+def test_a_cached_score_without_densifier_figures_gets_them_added(tiny_data, tmp_path, monkeypatch):
+    """A run scored before the densifier figures existed: they are added to its cache, the
+    rest is kept (not re-scored)."""
+    import liet
+
+    monkeypatch.setattr(SCORES, "score_model", lambda *a, **k: pytest.fail("re-scored"))
+    run = RUNS.Run(REPRODUCE.STUDY["iid_li"], "ideal", 0, tmp_path / "runs" / "iid_li", "ideal")
+    ckpt = run.run_dir / "checkpoints" / "model.safetensors"
+    ckpt.parent.mkdir(parents=True)
+    liet.save_model(liet.create_model("iid_li", **TINY_MODEL), ckpt)
+    (run.run_dir / "DONE").write_text(json.dumps({"steps": 3, "seconds": 1.0}))
+    digests = {"ideal": {"scenes": SCORES.scene_digest(tiny_data),
+                         "lidar": SCORES.lidar_digest(tiny_data)}}
+    stamp = {"data": digests["ideal"], "checkpoint": [ckpt.stat().st_size, ckpt.stat().st_mtime_ns]}
+    SCORES._store(run.run_dir / "eval_test.json", stamp, {"all/whdr": 0.123})
+    scores = SCORES.score_runs([run], {"ideal": tiny_data}, digests)[run.key]
+    assert scores["all/whdr"] == 0.123 and 0 <= scores["densifier/mae"] <= 1
+    cached = json.loads((run.run_dir / "eval_test.json").read_text())["results"]
+    assert cached["densifier/mae"] == scores["densifier/mae"] and cached["all/whdr"] == 0.123
+
+
 # --------------------------------------------------------------------------- end to end
 @pytest.fixture(scope="module")
 def judged_data(tmp_path_factory):
