@@ -22,10 +22,10 @@ Decisions:
   quick preset's 136 (``benchmarks/flops.py``). Both passes are trained jointly with the
   model: the I-domain terms reach the densifier through the first pass. With
   ``dense_detach`` the first pass enters the main networks detached, so only the
-  ``dense`` term trains the module: jointly trained, the image reconstruction (weight
-  100, its target built from the same pass) outweighs ``dense`` (weight 1), and the
-  quick preset's densifier unlearns the interpolation (measured: README, "What the study
-  shows", item 13).
+  ``dense`` term trains the module: jointly trained, the image reconstruction and the
+  cycles back to domain I (weight 10 each, their target built from the same pass)
+  outweigh ``dense`` (weight 1), and the quick preset's densifier unlearns the
+  interpolation (measured: README, "What the study shows", item 13).
 - Domain I's network input and its [0, 1] reconstruction target are built from one
   densifier pass: ``x_I01 = cat(RGB, model.densify(lidar, mask, RGB))`` and
   ``x_I = model.to_network(x_I01)``, which is what ``model.prepare_image`` computes
