@@ -42,7 +42,6 @@ from liet.losses._utils import (
 __all__ = ["AlbedoAlignmentLoss", "albedo_alignment_loss"]
 
 
-
 def albedo_alignment_loss(
     albedo_from_image: Tensor,
     albedo_from_lidar: Tensor,

@@ -127,13 +127,12 @@ class NearestReturnFill(nn.Module):
         image (B, 3, H, W) (unused) -> dense intensity (B, 1, H, W) in [1e-3, 1] (the
         floor of :func:`nearest_return_fill`; ``IntrinsicModel.densify`` keeps the observed
         values where the mask is 1), the lidar's dtype and device; an image without returns
-        gets 0.5 everywhere. Not differentiable
-        (nothing to train); computed on the CPU.
+        gets 0.5 everywhere. Not differentiable (nothing to train); computed on the CPU.
     """
 
     def forward(self, lidar: Tensor, mask: Tensor, image: Tensor) -> Tensor:
         values = lidar[:, 0].detach().float().cpu().numpy()
-        observed = mask[:, 0].detach().cpu().numpy() > 0
+        observed = mask[:, 0].detach().float().cpu().numpy() > 0
         filled = np.stack([nearest_return_fill(v, m) for v, m in zip(values, observed)])
         return torch.from_numpy(filled)[:, None].to(device=lidar.device, dtype=lidar.dtype)
 

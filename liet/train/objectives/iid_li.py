@@ -81,9 +81,11 @@ class IIDLIObjective(USI3DObjective):
 
     def image_input(self, model: IntrinsicModel, batch: dict[str, Any]) -> tuple[Tensor, Tensor, Terms]:
         image, lidar, mask = batch["image"], batch["lidar"], batch["mask"]
-        dense = model.densify(lidar, mask, image)
-        if self.cfg.dense_detach:
-            dense = dense.detach()
+        if self.cfg.dense_detach:  # no graph through the module: only ``dense`` trains it
+            with torch.no_grad():
+                dense = model.densify(lidar, mask, image)
+        else:
+            dense = model.densify(lidar, mask, image)
         x_I01 = torch.cat([image, dense], 1)
         extra: Terms = {}
         if self.active("dense"):
