@@ -124,6 +124,8 @@ ENTRIES: list[Entry] = [
     _entry("iid_li_dense_detach", "iid_li", ["loss.dense_detach=true"], "iid_li_ic", base="iid_li"),
     # ... and replaced by nearest-return fill (no parameters): what a densifier can give
     _entry("iid_li_nearest_fill", "iid_li", ["model.densifier=nearest"], "iid_li_ic", base="iid_li"),
+    # ... and intensity consistency in linear light (the albedo decoded from its gamma 2.2)
+    _entry("iid_li_lidar_gamma", "iid_li", ["loss.lidar_gamma=2.2"], "iid_li_ic", base="iid_li"),
     # Table 3: smoothness
     _paper_liet("liet_smooth", ["loss.smooth=1"], "table3", base="liet"),
     _entry("usi3d_no_smooth", "usi3d", ["loss.smooth=0"], "table3", base="usi3d"),

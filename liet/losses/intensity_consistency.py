@@ -5,6 +5,13 @@ sunlight, so the gray-scaled albedo should follow it on the pixels with a LiDAR 
 ``mean over observed points of |gray(x_RI) - x_L|`` (liet's reading of the abstract,
 docs/reference.md sec. 7). With ``normalize=True`` both maps are first instance-normalised
 per image over the observed points, so only their relative pattern is compared.
+
+A LiDAR measures *linear* reflectance, while albedos are usually stored gamma-encoded, like
+the images they come from (a pure 2.2 power in the embedded data, close to it for sRGB).
+``albedo_gamma`` decodes the albedo (``albedo ** albedo_gamma``) before the comparison; at 1
+(the default) it is compared as given. On the embedded data's ideal sensor, which holds the
+gray linear albedo, the true albedo files score 0.24 as given and 0.005 decoded with 2.2
+(README, "What the study shows", item 13).
 """
 
 from __future__ import annotations
@@ -32,6 +39,7 @@ def intensity_consistency_loss(
     normalize: bool = False,
     eps: float = 1e-5,
     reduction: Reduction = "mean",
+    albedo_gamma: float = 1.0,
 ) -> Tensor:
     r"""Masked L1 between the gray-scaled albedo and the LiDAR intensity.
 
@@ -45,13 +53,17 @@ def intensity_consistency_loss(
         eps: added to the variance inside the square root when ``normalize``.
         reduction: ``"mean"`` (default; over the observed points of the whole batch) |
             ``"sum"`` | ``"none"`` (the ``(B, 1, H, W)`` distance map, zero off the mask).
+        albedo_gamma: the albedo is raised to this power (clamped to >= 1e-6 first) before
+            it is gray-scaled: 2.2 decodes a gamma-2.2 albedo to the linear reflectance a
+            LiDAR measures; 1 (default) compares it as given.
 
     Returns:
         A scalar, or the distance map for ``reduction="none"``; 0 with a zero gradient when
         the mask is empty.
 
     Raises:
-        ValueError: on shapes other than the above or mismatched ``B, H, W``.
+        ValueError: on shapes other than the above or mismatched ``B, H, W``, or an
+            ``albedo_gamma`` or ``eps`` that is not positive.
 
     Example:
         >>> import torch
@@ -59,16 +71,22 @@ def intensity_consistency_loss(
         >>> lidar = torch.tensor([[[[0.25, 1.0]]]])
         >>> intensity_consistency_loss(albedo, lidar, torch.tensor([[[[1.0, 0.0]]]]))
         tensor(0.2500)
+        >>> intensity_consistency_loss(albedo, lidar, torch.tensor([[[[1.0, 0.0]]]]), albedo_gamma=2.0)
+        tensor(0.)
     """
     check_reduction(reduction)
     if not eps > 0:
         raise ValueError(f"eps must be positive, got {eps}")
+    if not albedo_gamma > 0:
+        raise ValueError(f"albedo_gamma must be positive, got {albedo_gamma}")
     check_shape(albedo, "albedo", ("B", 3, "H", "W"), ("B", 1, "H", "W"))
     check_shape(lidar, "lidar", ("B", 1, "H", "W"))
     mask = check_mask(mask, "mask", albedo, ("B", 1, "H", "W"))
     check_batch_spatial(albedo, lidar, "albedo", "lidar")
     check_batch_spatial(albedo, mask, "albedo", "mask")
 
+    if albedo_gamma != 1.0:
+        albedo = albedo.clamp_min(1e-6) ** albedo_gamma
     gray = kornia.color.rgb_to_grayscale(albedo) if albedo.shape[1] == 3 else albedo
     if normalize:
         gray = instance_normalize(gray * mask, eps, mask)
@@ -85,6 +103,7 @@ class IntensityConsistencyLoss(nn.Module):
         normalize: instance-normalise both maps over the observed points first.
         eps: added to the variance inside the square root when ``normalize``.
         reduction: ``"mean"`` (default) | ``"sum"`` | ``"none"``.
+        albedo_gamma: decode the albedo as ``albedo ** albedo_gamma`` first (1: as given).
 
     Example:
         >>> import torch
@@ -96,20 +115,25 @@ class IntensityConsistencyLoss(nn.Module):
     """
 
     def __init__(
-        self, normalize: bool = False, eps: float = 1e-5, reduction: Reduction = "mean"
+        self, normalize: bool = False, eps: float = 1e-5, reduction: Reduction = "mean",
+        albedo_gamma: float = 1.0,
     ) -> None:
         super().__init__()
         check_reduction(reduction)
         if not eps > 0:
             raise ValueError(f"eps must be positive, got {eps}")
+        if not albedo_gamma > 0:
+            raise ValueError(f"albedo_gamma must be positive, got {albedo_gamma}")
         self.normalize = normalize
         self.eps = eps
         self.reduction = reduction
+        self.albedo_gamma = albedo_gamma
 
     def forward(self, albedo: Tensor, lidar: Tensor, mask: Tensor) -> Tensor:
         return intensity_consistency_loss(
-            albedo, lidar, mask, self.normalize, self.eps, self.reduction
+            albedo, lidar, mask, self.normalize, self.eps, self.reduction, self.albedo_gamma
         )
 
     def extra_repr(self) -> str:
-        return f"normalize={self.normalize}, eps={self.eps}, reduction={self.reduction!r}"
+        return (f"normalize={self.normalize}, eps={self.eps}, reduction={self.reduction!r}, "
+                f"albedo_gamma={self.albedo_gamma}")

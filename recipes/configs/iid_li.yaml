@@ -80,5 +80,6 @@ loss:                         # term weights by term name (0 removes a term) and
   ic: 1.0                     # intensity consistency: gray(x_RI) vs LiDAR intensity on observed points
   dense: 1.0                  # densification: masked L1 on held-out observed points
   ic_normalize: false         # instance-normalise both maps per image before ic
+  lidar_gamma: 1.0            # ic compares gray(x_RI ** lidar_gamma): 2.2 decodes the gamma-encoded albedo to the linear light a LiDAR measures (1: as it is)
   holdout: 0.2                # share of the observed LiDAR points hidden from the densifier for dense
   dense_detach: false          # true: the main networks see the densified map detached: only dense trains the densifier

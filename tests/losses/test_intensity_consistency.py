@@ -97,3 +97,31 @@ def test_invalid_inputs():
         intensity_consistency_loss(albedo, torch.rand(1, 1, 4, 4), torch.ones(1, 1, 4, 2))
     with pytest.raises(ValueError, match=r"albedo must have shape"):
         intensity_consistency_loss(torch.rand(1, 2, 4, 4), torch.rand(1, 1, 4, 4), mask)
+
+
+def test_albedo_gamma_compares_in_linear_light():
+    """A gamma-encoded albedo of the LiDAR's linear reflectance scores 0 once decoded with the
+    same gamma, and clearly not as given; the gradient flows through the decoding."""
+    lidar = torch.rand(2, 1, 8, 8) * 0.8 + 0.05
+    mask = torch.rand(2, 1, 8, 8) > 0.3
+    encoded = (lidar ** (1 / 2.2)).expand(2, 3, 8, 8).clone().requires_grad_(True)
+    assert intensity_consistency_loss(encoded, lidar, mask).item() > 0.1
+    decoded = intensity_consistency_loss(encoded, lidar, mask, albedo_gamma=2.2)
+    assert decoded.item() < 1e-5
+    torch.testing.assert_close(
+        IntensityConsistencyLoss(albedo_gamma=2.2)(encoded, lidar, mask), decoded)
+    torch.testing.assert_close(  # the power is applied before gray-scaling
+        intensity_consistency_loss(encoded * 0.9, lidar, mask, albedo_gamma=2.0),
+        intensity_consistency_loss((encoded * 0.9) ** 2, lidar, mask))
+    intensity_consistency_loss(encoded * 0.9, lidar, mask, albedo_gamma=2.2).backward()
+    assert torch.isfinite(encoded.grad).all() and encoded.grad.abs().sum() > 0
+    black = torch.zeros(1, 3, 2, 2, requires_grad=True)  # clamped: a finite gradient at 0
+    intensity_consistency_loss(black, torch.rand(1, 1, 2, 2), torch.ones(1, 1, 2, 2),
+                               albedo_gamma=2.2).backward()
+    assert torch.isfinite(black.grad).all()
+    for bad in (0.0, -1.0):
+        with pytest.raises(ValueError, match="albedo_gamma must be positive"):
+            intensity_consistency_loss(encoded, lidar, mask, albedo_gamma=bad)
+        with pytest.raises(ValueError, match="albedo_gamma must be positive"):
+            IntensityConsistencyLoss(albedo_gamma=bad)
+    assert "albedo_gamma=2.2" in repr(IntensityConsistencyLoss(albedo_gamma=2.2))

@@ -220,3 +220,31 @@ def test_iid_li_dense_detach_leaves_the_densifier_to_its_own_term(detach):
         torch.manual_seed(0)
         x_i, x_i01, _ = obj.image_input(model, random_batch(1))
         assert torch.allclose(x_i, model.prepare_image(*(random_batch(1)[k] for k in ("image", "lidar", "mask"))))
+
+
+def test_iid_li_lidar_gamma_decodes_the_albedo_for_intensity_consistency():
+    """``loss.lidar_gamma`` reaches the ic term: it scores gray(x_RI ** gamma) against the
+    LiDAR, the other terms are unchanged; gamma <= 0 is refused by name."""
+    from liet.losses.functional import intensity_consistency_loss
+
+    batch = random_batch(1)
+    values, albedos = {}, {}
+    for gamma in (1.0, 2.2):
+        torch.manual_seed(0)
+        model, obj = make("iid_li", lidar_gamma=gamma)
+        assert obj.ic_loss.albedo_gamma == gamma
+        forward = obj.ic_loss.forward
+        obj.ic_loss.forward = lambda a, *rest, f=forward, g=gamma: (albedos.__setitem__(g, a), f(a, *rest))[1]
+        torch.manual_seed(1)
+        values[gamma] = obj.generator_terms(model, batch)
+    torch.testing.assert_close(albedos[1.0], albedos[2.2])  # the same x_RI, scored differently
+    lidar, mask = batch["lidar"], batch["mask"]
+    assert values[2.2]["ic"].item() == pytest.approx(
+        intensity_consistency_loss(albedos[2.2] ** 2.2, lidar, mask).item(), rel=1e-4)
+    assert values[1.0]["ic"].item() == pytest.approx(
+        intensity_consistency_loss(albedos[1.0], lidar, mask).item(), rel=1e-4)
+    assert abs(values[1.0]["ic"].item() - values[2.2]["ic"].item()) > 1e-3
+    for k in ("img", "phy", "cyc", "dense"):
+        assert values[1.0][k].item() == pytest.approx(values[2.2][k].item(), rel=1e-5), k
+    with pytest.raises(ValueError, match="loss.lidar_gamma must be > 0"):
+        IIDLILossConfig(lidar_gamma=0.0).validate()

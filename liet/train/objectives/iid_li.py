@@ -7,7 +7,10 @@ weights, smoothness on as in the original) works on that 4-channel domain. The p
 and smoothness terms use the RGB part. Two terms are added:
 
 - ``ic`` (1): intensity consistency, masked L1 between gray(x_RI) and the LiDAR intensity
-  on the observed points (``ic_normalize``: per-image instance normalisation first);
+  on the observed points (``ic_normalize``: per-image instance normalisation first;
+  ``lidar_gamma``: x_RI is decoded to linear light, ``x_RI ** lidar_gamma``, before it is
+  compared, as in LIET's objective: a LiDAR measures linear reflectance and the albedos are
+  gamma-encoded like the images; 1, the default, compares x_RI as it is);
 - ``dense`` (1): the densification module's loss. A random ``holdout`` share of the
   observed points is hidden from the module's input and it is scored on those points
   only (masked L1), so the task is not the identity.
@@ -56,6 +59,7 @@ class IIDLILossConfig(USI3DLossConfig):
     ic: float = 1.0
     dense: float = 1.0
     ic_normalize: bool = False
+    lidar_gamma: float = 1.0
     holdout: float = 0.2
     dense_detach: bool = False
 
@@ -65,6 +69,8 @@ class IIDLILossConfig(USI3DLossConfig):
     def validate(self) -> None:
         if not 0.0 < self.holdout < 1.0:
             raise ValueError(f"loss.holdout: must be in (0, 1), got {self.holdout}")
+        if not self.lidar_gamma > 0:
+            raise ValueError(f"loss.lidar_gamma must be > 0, got {self.lidar_gamma}")
 
 
 class IIDLIObjective(USI3DObjective):
@@ -76,7 +82,8 @@ class IIDLIObjective(USI3DObjective):
         cfg = cfg or IIDLILossConfig()
         cfg.validate()
         super().__init__(cfg)
-        self.ic_loss = IntensityConsistencyLoss(normalize=cfg.ic_normalize)
+        self.ic_loss = IntensityConsistencyLoss(normalize=cfg.ic_normalize,
+                                                albedo_gamma=cfg.lidar_gamma)
         self.dense_loss = DensificationLoss()
 
     def image_input(self, model: IntrinsicModel, batch: dict[str, Any]) -> tuple[Tensor, Tensor, Terms]:
