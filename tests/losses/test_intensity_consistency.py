@@ -125,3 +125,27 @@ def test_albedo_gamma_compares_in_linear_light():
         with pytest.raises(ValueError, match="albedo_gamma must be positive"):
             IntensityConsistencyLoss(albedo_gamma=bad)
     assert "albedo_gamma=2.2" in repr(IntensityConsistencyLoss(albedo_gamma=2.2))
+
+
+def test_true_albedo_scores_near_zero_only_in_linear_light(tmp_path, capsys):
+    """benchmarks/ic_on_true_albedo.py on the ideal sensor (the gray linear albedo at the
+    points): the stored, gamma-encoded true albedo is far from the LiDAR as given and ~0 once
+    decoded with the data's 2.2, where an albedo at half the brightness scores worse; as given,
+    the absolute term prefers the darker albedo to the truth."""
+    from benchmarks.ic_on_true_albedo import ic_on_true_albedo, main
+    from liet.data import ensure_synthetic_dataset
+
+    root = ensure_synthetic_dataset(tmp_path / "ideal", n_train=1, n_test=2, n_domain=1,
+                                    height=64, width=80, progress=False, lidar="ideal")
+    true = ic_on_true_albedo(root, (1.0, 2.2))
+    half = ic_on_true_albedo(root, (1.0, 2.2), scale=0.5)
+    assert true[2.2, False] < 0.02 and true[1.0, False] > 0.1
+    assert half[2.2, False] > 5 * true[2.2, False]
+    assert half[1.0, False] < true[1.0, False]
+    assert true[2.2, True] < true[1.0, True]
+    assert main([str(root), "--gammas", "2.2"]) == 0
+    assert f"| 2.2 | {true[2.2, False]:.4f} | {half[2.2, False]:.4f} |" in capsys.readouterr().out
+    with pytest.raises(ValueError, match="gammas must be > 0"):
+        ic_on_true_albedo(root, (0.0,))
+    with pytest.raises(ValueError, match=r"scale must be in \(0, 1\]"):
+        ic_on_true_albedo(root, scale=1.5)
