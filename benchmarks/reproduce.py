@@ -126,6 +126,9 @@ ENTRIES: list[Entry] = [
     _entry("iid_li_nearest_fill", "iid_li", ["model.densifier=nearest"], "iid_li_ic", base="iid_li"),
     # ... and intensity consistency in linear light (the albedo decoded from its gamma 2.2)
     _entry("iid_li_lidar_gamma", "iid_li", ["loss.lidar_gamma=2.2"], "iid_li_ic", base="iid_li"),
+    # ... and weighed like the reconstructions (10, not 1)
+    _entry("iid_li_lidar_gamma_ic10", "iid_li", ["loss.lidar_gamma=2.2", "loss.ic=10"], "iid_li_ic",
+           base="iid_li_lidar_gamma"),
     # Table 3: smoothness
     _paper_liet("liet_smooth", ["loss.smooth=1"], "table3", base="liet"),
     _entry("usi3d_no_smooth", "usi3d", ["loss.smooth=0"], "table3", base="usi3d"),
