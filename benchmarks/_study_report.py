@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from benchmarks._study_runs import ANY_MODE, Entry, Run
+from benchmarks._study_runs import ANY_MODE, Entry, Run, read_done
 
 __all__ = [
     "CURVE_METRICS",
@@ -229,9 +229,13 @@ def read_curve(run_dir: Path, metrics: Sequence[str] = tuple(k for k, _ in CURVE
 
 def curves_of(runs: Sequence[Run], entry: str, mode: str, metric: str
               ) -> list[dict[int, float]]:
-    """One ``{step: value}`` per run of ``entry`` in ``mode`` that logged ``metric``."""
+    """One ``{step: value}`` per *finished* run (``DONE``) of ``entry`` in ``mode`` that
+    logged ``metric``: the seeds the results tables count, so that a run still training does
+    not enter the seed means or cut the steps the flatness verdict compares."""
     out = []
     for r in _runs_of(runs, entry, mode):
+        if read_done(r.run_dir) is None:
+            continue
         c = {s: v[metric] for s, v in read_curve(r.run_dir, (metric,)).items() if metric in v}
         if c:
             out.append(c)

@@ -276,6 +276,31 @@ def test_flatness_verdicts_on_constructed_curves():
     assert REPORT.flatness(ragged)["end"] == 300
 
 
+def test_curves_count_only_finished_runs(tmp_path):
+    """A seed still training (no ``DONE``) stays out of the seed-mean curves and the flatness
+    verdict, as it does out of the results tables: its short curve would cut the steps that
+    every seed evaluated at."""
+    entry = REPRODUCE.STUDY["iid_li_lidar_gamma"]
+    runs = []
+    for seed, (steps, done) in enumerate([((250, 500, 750, 1000), True),
+                                          ((250, 500, 750, 1000), True), ((250,), False)]):
+        run = RUNS.Run(entry, "ideal", seed, tmp_path / f"seed{seed}", "ideal")
+        run.run_dir.mkdir()
+        (run.run_dir / "log.jsonl").write_text("".join(
+            json.dumps({"step": s, "eval/balanced/whdr": 0.5 - s / 10_000 + seed / 100}) + "\n"
+            for s in steps))
+        if done:
+            (run.run_dir / "DONE").write_text(json.dumps({"steps": steps[-1]}))
+        runs.append(run)
+    curves = REPORT.curves_of(runs, entry.name, "ideal", "balanced/whdr")
+    assert [sorted(c) for c in curves] == [[250, 500, 750, 1000]] * 2
+    assert REPORT.mean_curve(curves)[250]["n"] == 2
+    verdict = REPORT.flatness(curves)
+    assert verdict["n"] == 2 and (verdict["start"], verdict["end"]) == (750, 1000)
+    (runs[2].run_dir / "DONE").write_text("{}")  # finished: counted
+    assert len(REPORT.curves_of(runs, entry.name, "ideal", "balanced/whdr")) == 3
+
+
 def test_check_verdicts_on_constructed_numbers():
     v = REPORT.check_verdict
     assert v([0.30, 0.32], [0.40, 0.45])["verdict"] == "yes, beyond the seed spread"
