@@ -11,7 +11,7 @@ the images they come from (a pure 2.2 power in the embedded data, close to it fo
 ``albedo_gamma`` decodes the albedo (``albedo ** albedo_gamma``) before the comparison; at 1
 (the default) it is compared as given. On the embedded data's ideal sensor, which holds the
 gray linear albedo, the true albedo files score 0.24 as given and 0.005 decoded with 2.2
-(README, "What the study shows", item 13).
+(README, "What the study shows", item 14; `benchmarks/ic_on_true_albedo.py`).
 """
 
 from __future__ import annotations
