@@ -124,6 +124,12 @@ def masked_reduce(values: Tensor, mask: Tensor, reduction: str) -> Tensor:
     return total / count.clamp_min(1.0)
 
 
+def decode_gamma(x: Tensor, gamma: float) -> Tensor:
+    """``x ** gamma`` (clamped to >= 1e-6 first, so the gradient stays finite at 0): a
+    gamma-encoded map in [0, 1] decoded to linear light; ``x`` itself for gamma 1."""
+    return x if gamma == 1.0 else x.clamp_min(1e-6) ** gamma
+
+
 def instance_normalize(x: Tensor, eps: float, mask: Tensor | None = None) -> Tensor:
     """Normalise each sample and channel of ``x`` ``(B, C, H, W)`` to zero mean, unit variance.
 

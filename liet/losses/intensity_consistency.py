@@ -25,6 +25,7 @@ from liet.losses._utils import (
     check_mask,
     check_reduction,
     check_shape,
+    decode_gamma,
     instance_normalize,
     masked_reduce,
 )
@@ -85,8 +86,7 @@ def intensity_consistency_loss(
     check_batch_spatial(albedo, lidar, "albedo", "lidar")
     check_batch_spatial(albedo, mask, "albedo", "mask")
 
-    if albedo_gamma != 1.0:
-        albedo = albedo.clamp_min(1e-6) ** albedo_gamma
+    albedo = decode_gamma(albedo, albedo_gamma)
     gray = kornia.color.rgb_to_grayscale(albedo) if albedo.shape[1] == 3 else albedo
     if normalize:
         gray = instance_normalize(gray * mask, eps, mask)

@@ -92,6 +92,7 @@ from liet.losses import (
     SmoothnessLoss,
     StyleReconstructionLoss,
 )
+from liet.losses._utils import decode_gamma
 from liet.losses.perceptual import WEIGHTS_ENV_VAR
 from liet.models import IntrinsicModel
 
@@ -337,9 +338,7 @@ class LIETObjective(Objective):
     def _linear(self, albedo: Tensor) -> Tensor:
         """An albedo in [0, 1] decoded to linear light (``albedo ** lidar_gamma``) for the
         comparisons with the LiDAR, which measures linear reflectance; as is for gamma 1."""
-        if self.cfg.lidar_gamma == 1.0:
-            return albedo
-        return albedo.clamp_min(1e-6) ** self.cfg.lidar_gamma
+        return decode_gamma(albedo, self.cfg.lidar_gamma)
 
     def step_diagnostics(self) -> dict[str, float]:
         """The adversarial parts (:meth:`Objective.step_diagnostics`) and ``rank_corr``: the
