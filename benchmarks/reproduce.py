@@ -129,6 +129,8 @@ ENTRIES: list[Entry] = [
     # ... and weighed like the reconstructions (10, not 1)
     _entry("iid_li_lidar_gamma_ic10", "iid_li", ["loss.lidar_gamma=2.2", "loss.ic=10"], "iid_li_ic",
            base="iid_li_lidar_gamma"),
+    # ... the same weight on the term as stored (gamma-encoded): what the decoding adds
+    _entry("iid_li_ic10", "iid_li", ["loss.ic=10"], "iid_li_ic", base="iid_li"),
     # Table 3: smoothness
     _paper_liet("liet_smooth", ["loss.smooth=1"], "table3", base="liet"),
     _entry("usi3d_no_smooth", "usi3d", ["loss.smooth=0"], "table3", base="usi3d"),
