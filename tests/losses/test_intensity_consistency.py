@@ -149,3 +149,47 @@ def test_true_albedo_scores_near_zero_only_in_linear_light(tmp_path, capsys):
         ic_on_true_albedo(root, (0.0,))
     with pytest.raises(ValueError, match=r"scale must be in \(0, 1\]"):
         ic_on_true_albedo(root, scale=1.5)
+
+
+def test_sensor_error_copy_tells_a_copied_sensor_from_the_truth(tmp_path, capsys):
+    """benchmarks/sensor_error_copy.py: an albedo made from the raw-return sensor itself
+    (decoded, it equals L at the points) copies the sensor's error (rank corr. ~1, same
+    |log error|); the true albedo with independent noise does not (corr. ~0, its own small
+    error); a model reading the ideal sensor is scored against the intensity sensor's error."""
+    from benchmarks.sensor_error_copy import main, sensor_error_copy
+    from liet.data import ensure_synthetic_dataset
+
+    kw = dict(n_train=1, n_test=2, n_domain=1, height=64, width=80, progress=False)
+    raw = ensure_synthetic_dataset(tmp_path / "intensity", lidar="intensity", **kw)
+    ideal = ensure_synthetic_dataset(tmp_path / "ideal", lidar="ideal", **kw)
+
+    def copy(item):
+        return item["lidar"].clamp_min(1e-6).expand(3, -1, -1) ** (1 / 2.2)
+
+    gen = torch.Generator().manual_seed(0)
+
+    def noisy_truth(item):
+        noise = torch.exp(0.2 * torch.randn(item["albedo"].shape[-2:], generator=gen))
+        return (item["albedo"] * noise).clamp(0, 1)
+
+    copied = sensor_error_copy(raw, copy, every=1)
+    assert copied["corr"] > 0.95 and copied["images"] == 2
+    assert copied["albedo_log_error"] == pytest.approx(copied["sensor_log_error"], abs=1e-3)
+    assert copied["sensor_log_error"] > 0.2  # the raw return is no albedo
+    own = sensor_error_copy(raw, noisy_truth, every=1)
+    assert abs(own["corr"]) < 0.3 and own["albedo_log_error"] < copied["albedo_log_error"]
+    # the ideal sensor's LiDAR, read through ``input_root``, is the truth: no error to copy
+    read_ideal = sensor_error_copy(raw, copy, input_root=ideal, every=1)
+    assert abs(read_ideal["corr"]) < 0.3 and read_ideal["albedo_log_error"] < 0.05
+    with pytest.raises(ValueError, match="every must be >= 1"):
+        sensor_error_copy(raw, copy, every=0)
+    with pytest.raises(ValueError, match="gamma must be > 0"):
+        sensor_error_copy(raw, copy, gamma=0)
+
+    from liet.models import create_model, save_model
+
+    ckpt = tmp_path / "iid_li.safetensors"
+    save_model(create_model("iid_li", dim=8, style_dim=4, mlp_dim=16, n_layer=2, dis_dim=8), ckpt)
+    assert main([str(raw), str(ckpt), "--input", str(ideal), "--every", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "| rank corr. |" in out and f"| {ckpt} |" in out and out.rstrip().endswith("| 2 |")
