@@ -39,14 +39,11 @@ import torch  # noqa: E402
 from kornia.color import rgb_to_grayscale  # noqa: E402
 
 from liet.data import PairedDataset  # noqa: E402
+from liet.eval.lidar_path import rank_correlation  # noqa: E402
 from liet.losses._utils import decode_gamma  # noqa: E402
 
 #: Fewer observed points than this and an image's correlation is not computed.
 MIN_POINTS = 10
-
-
-def _rank(x: np.ndarray) -> np.ndarray:
-    return np.argsort(np.argsort(x, kind="stable"), kind="stable").astype(np.float64)
 
 
 def sensor_error_copy(sensor_root: str | os.PathLike,
@@ -105,12 +102,14 @@ def sensor_error_copy(sensor_root: str | os.PathLike,
         points = (item["mask"][0] > 0) & (lidar > 1e-3) & (truth > 1e-3)
         if int(points.sum()) < MIN_POINTS:
             continue
-        e_albedo = torch.log(ours[points].clamp_min(1e-6) / truth[points]).double().numpy()
-        e_sensor = torch.log(lidar[points] / truth[points]).double().numpy()
-        albedo_err.append(float(np.median(np.abs(e_albedo))))
-        sensor_err.append(float(np.median(np.abs(e_sensor))))
-        if np.ptp(e_albedo) > 0 and np.ptp(e_sensor) > 0:
-            corrs.append(float(np.corrcoef(_rank(e_albedo), _rank(e_sensor))[0, 1]))
+        truth = truth.clamp_min(1e-3)
+        e_albedo = torch.log(ours.clamp_min(1e-6) / truth)
+        e_sensor = torch.log(lidar.clamp_min(1e-6) / truth)
+        albedo_err.append(float(e_albedo[points].abs().median()))
+        sensor_err.append(float(e_sensor[points].abs().median()))
+        corr = rank_correlation(e_albedo, e_sensor, points)  # NaN where an error is constant
+        if not np.isnan(corr):
+            corrs.append(corr)
     if not albedo_err:
         raise ValueError(f"{sensor_root}: no {split} image with >= {MIN_POINTS} observed points")
     return {"corr": float(np.mean(corrs)) if corrs else float("nan"),
