@@ -68,7 +68,10 @@ def sensor_error_copy(sensor_root: str | os.PathLike,
     Returns:
         ``corr``: the mean over images of the rank correlation, in [-1, 1];
         ``albedo_log_error`` and ``sensor_log_error``: the mean over images of the median
-        |log error| (0: exact); ``images``: how many images were scored.
+        |log error| (0: exact); ``brightness``: the mean over images of the median of
+        gray(albedo) / gray(true albedo), both as stored (gamma-encoded), at the points
+        (1: the true brightness; README item 14's "gray(x_RI) / true at the points");
+        ``images``: how many images were scored.
 
     Raises:
         ValueError: ``every`` < 1, a gamma <= 0, an item without ground-truth albedo, the
@@ -84,7 +87,7 @@ def sensor_error_copy(sensor_root: str | os.PathLike,
     if len(model_input) != len(sensor):
         raise ValueError(f"{input_root} has {len(model_input)} {split} items, {sensor_root} "
                          f"{len(sensor)}: not the same scenes")
-    corrs, albedo_err, sensor_err = [], [], []
+    corrs, albedo_err, sensor_err, brightness = [], [], [], []
     for i in range(0, len(sensor), every):
         item = sensor[i]
         if "albedo" not in item:
@@ -103,6 +106,9 @@ def sensor_error_copy(sensor_root: str | os.PathLike,
         if int(points.sum()) < MIN_POINTS:
             continue
         truth = truth.clamp_min(1e-3)
+        ours_stored = rgb_to_grayscale(albedo)[0, 0][points]
+        truth_stored = rgb_to_grayscale(item["albedo"][None].float())[0, 0][points]
+        brightness.append(float((ours_stored / truth_stored).median()))
         e_albedo = torch.log(ours.clamp_min(1e-6) / truth)
         e_sensor = torch.log(lidar.clamp_min(1e-6) / truth)
         albedo_err.append(float(e_albedo[points].abs().median()))
@@ -114,7 +120,8 @@ def sensor_error_copy(sensor_root: str | os.PathLike,
         raise ValueError(f"{sensor_root}: no {split} image with >= {MIN_POINTS} observed points")
     return {"corr": float(np.mean(corrs)) if corrs else float("nan"),
             "albedo_log_error": float(np.mean(albedo_err)),
-            "sensor_log_error": float(np.mean(sensor_err)), "images": len(albedo_err)}
+            "sensor_log_error": float(np.mean(sensor_err)),
+            "brightness": float(np.mean(brightness)), "images": len(albedo_err)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -130,8 +137,9 @@ def main(argv: list[str] | None = None) -> int:
 
     print(f"albedo error against the LiDAR error of {a.sensor_root} ({a.split}, every "
           f"{a.every}); models read {a.input or a.sensor_root}")
-    print("| checkpoint | rank corr. | median abs log error, albedo | the same, sensor | images |")
-    print("|---|---|---|---|---|")
+    print("| checkpoint | rank corr. | median abs log error, albedo | the same, sensor | "
+          "gray(albedo) / true, as stored | images |")
+    print("|---|---|---|---|---|---|")
     for path in a.checkpoints:
         model = liet.load_model(path).eval()
 
@@ -140,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
 
         r = sensor_error_copy(a.sensor_root, albedo_of, a.input, a.split, a.every)
         print(f"| {path} | {r['corr']:.2f} | {r['albedo_log_error']:.2f} | "
-              f"{r['sensor_log_error']:.2f} | {r['images']} |")
+              f"{r['sensor_log_error']:.2f} | {r['brightness']:.2f} | {r['images']} |")
     return 0
 
 

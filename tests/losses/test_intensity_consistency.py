@@ -176,6 +176,9 @@ def test_sensor_error_copy_tells_a_copied_sensor_from_the_truth(tmp_path, capsys
     assert copied["corr"] > 0.95 and copied["images"] == 2
     assert copied["albedo_log_error"] == pytest.approx(copied["sensor_log_error"], abs=1e-3)
     assert copied["sensor_log_error"] > 0.2  # the raw return is no albedo
+    # the truth at half its brightness, as stored: the ratio is 0.5 at every point
+    half = sensor_error_copy(raw, lambda item: item["albedo"] * 0.5, every=1)
+    assert half["brightness"] == pytest.approx(0.5, abs=1e-4)
     own = sensor_error_copy(raw, noisy_truth, every=1)
     assert abs(own["corr"]) < 0.3 and own["albedo_log_error"] < copied["albedo_log_error"]
     # the ideal sensor's LiDAR, read through ``input_root``, is the truth: no error to copy
