@@ -72,6 +72,10 @@ PAPER_LIDAR_PATH: list[str] = ["loss.anchor=0", "loss.aa_masked_statistics=false
 #: the quick presets' other settings stay, the VGG term included: off).
 PAPER_SIZE: list[str] = ["model.dim=64", "model.style_dim=32", "model.mlp_dim=256",
                          "model.n_layer=5", "model.dis_dim=64", "data.crop=256"]
+#: The paper's networks at the quick presets' crop (128): a probe of network size that a
+#: 2-core CPU can train (group ``paper_nets``, not run by default; 12-16x the FLOPs of a quick
+#: iteration, `benchmarks/flops.py --crop 128`).
+PAPER_NETS: list[str] = [o for o in PAPER_SIZE if not o.startswith("data.crop=")]
 
 
 def uses_lidar(method: str) -> bool:
@@ -159,6 +163,12 @@ ENTRIES: list[Entry] = [
     _paper_liet("liet_paper_size", PAPER_SIZE, "paper_size", seeds=1, base="liet"),
     _entry("liet_anchored_paper_size", "liet", [*ANCHORED, *PAPER_SIZE], "paper_size", seeds=1,
            base="liet_anchored"),
+    # ... their networks at the quick crop (a CPU's probe of size; --groups paper_nets)
+    _entry("usi3d_paper_nets", "usi3d", PAPER_NETS, "paper_nets", seeds=1, base="usi3d"),
+    _entry("iid_li_paper_nets", "iid_li", PAPER_NETS, "paper_nets", seeds=1, base="iid_li"),
+    _paper_liet("liet_paper_nets", PAPER_NETS, "paper_nets", seeds=1, base="liet"),
+    _entry("liet_anchored_aa_schedule_paper_nets", "liet", [*ANCHORED, *SCHEDULE, *PAPER_NETS],
+           "paper_nets", seeds=1, base="liet_anchored_aa_schedule"),
 ]
 STUDY: dict[str, Entry] = {e.name: e for e in ENTRIES}
 #: Groups run when ``--groups`` is not given.

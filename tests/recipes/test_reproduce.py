@@ -118,6 +118,22 @@ def test_the_ablations_switch_what_the_tables_name():
         assert REPRODUCE.STUDY[name].group in REPRODUCE.DEFAULT_GROUPS
         assert not REPRODUCE.STUDY[name].headline and REPRODUCE.STUDY[name].seeds is None
     assert "paper_size" not in REPRODUCE.DEFAULT_GROUPS
+    assert "paper_nets" not in REPRODUCE.DEFAULT_GROUPS
+
+
+def test_paper_nets_entries_are_the_papers_networks_at_the_quick_crop():
+    paper = _config("usi3d", [])  # the quick preset
+    probe = _config("usi3d", REPRODUCE.STUDY["usi3d_paper_nets"].overrides)
+    full = _config("usi3d", REPRODUCE.STUDY["usi3d_paper_size"].overrides)
+    assert probe["model"] == full["model"] != paper["model"]
+    assert probe["model"]["dim"] == 64 and probe["model"]["dis_dim"] == 64
+    assert probe["data"]["crop"] == paper["data"]["crop"] == 128 != full["data"]["crop"]
+    names = [e.name for e in REPRODUCE.select_entries(None, "paper_nets")]
+    assert names == ["usi3d_paper_nets", "iid_li_paper_nets", "liet_paper_nets",
+                     "liet_anchored_aa_schedule_paper_nets"]
+    quick_liet = _config("liet", REPRODUCE.STUDY["liet_anchored_aa_schedule"].overrides)
+    probe_liet = _config("liet", REPRODUCE.STUDY["liet_anchored_aa_schedule_paper_nets"].overrides)
+    assert probe_liet["loss"] == quick_liet["loss"]  # the quick preset's LiDAR path, bigger nets
 
 
 def test_selecting_entries_and_seeds():
