@@ -65,7 +65,8 @@ def test_the_anchored_settings_are_one_list_shared_by_every_anchored_entry():
             assert len(changed) == 1 and all(o.split("=", 1)[1] == paper[key(o)] for o in changed), name
         else:  # only an entry named for it changes an anchored setting's value
             named = {"liet_anchored_anchor300": {"loss.anchor"},
-                     "liet_anchored_aa_schedule": {"loss.aa_start", "loss.aa_ramp"}}
+                     "liet_anchored_aa_schedule": {"loss.aa_start", "loss.aa_ramp"},
+                     "liet_anchored_aa_schedule_paper_nets": {"loss.aa_start", "loss.aa_ramp"}}
             assert {key(o) for o in changed} == named.get(name, set()), name
     cfg = _config("liet", REPRODUCE.STUDY["liet_anchored_anchor300"].overrides)
     assert cfg["loss"]["anchor"] == 300 and cfg["loss"]["aa_masked_statistics"] is True
