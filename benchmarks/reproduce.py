@@ -74,7 +74,8 @@ PAPER_SIZE: list[str] = ["model.dim=64", "model.style_dim=32", "model.mlp_dim=25
                          "model.n_layer=5", "model.dis_dim=64", "data.crop=256"]
 #: The paper's networks at the quick presets' crop (128): a probe of network size that a
 #: 2-core CPU can train (group ``paper_nets``, not run by default; 12-16x the FLOPs of a quick
-#: iteration, `benchmarks/flops.py --crop 128`).
+#: iteration, `benchmarks/flops.py --crop 128`: USI3D ~8 s per iteration on a 2-core Zen 5 in
+#: bf16 on two threads, ~3.3 h for 1,500 iterations).
 PAPER_NETS: list[str] = [o for o in PAPER_SIZE if not o.startswith("data.crop=")]
 
 
