@@ -150,6 +150,10 @@ ENTRIES: list[Entry] = [
     _anchored("liet_anchored_no_in", ["loss.instance_norm=false"]),
     _anchored("liet_anchored_no_gray", ["loss.grayscale=false"]),
     _anchored("liet_anchored_no_ilc", ["loss.ilc=false"]),
+    # ... and the quick preset (anchored, with the schedule) without L_AA's instance norm
+    _entry("liet_anchored_aa_schedule_no_in", "liet",
+           [*ANCHORED, *SCHEDULE, "loss.instance_norm=false"], "anchored_ablations",
+           base="liet_anchored_aa_schedule"),
     _anchored("liet_anchored_smooth", ["loss.smooth=1"]),
     # anchored LIET with another L_AA form or a stronger anchor
     _anchored("liet_anchored_aa_ratio", ["loss.aa_mode=ratio"]),

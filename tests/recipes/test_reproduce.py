@@ -66,13 +66,17 @@ def test_the_anchored_settings_are_one_list_shared_by_every_anchored_entry():
         else:  # only an entry named for it changes an anchored setting's value
             named = {"liet_anchored_anchor300": {"loss.anchor"},
                      "liet_anchored_aa_schedule": {"loss.aa_start", "loss.aa_ramp"},
-                     "liet_anchored_aa_schedule_paper_nets": {"loss.aa_start", "loss.aa_ramp"}}
+                     "liet_anchored_aa_schedule_paper_nets": {"loss.aa_start", "loss.aa_ramp"},
+                     "liet_anchored_aa_schedule_no_in": {"loss.aa_start", "loss.aa_ramp"}}
             assert {key(o) for o in changed} == named.get(name, set()), name
     cfg = _config("liet", REPRODUCE.STUDY["liet_anchored_anchor300"].overrides)
     assert cfg["loss"]["anchor"] == 300 and cfg["loss"]["aa_masked_statistics"] is True
     cfg = _config("liet", REPRODUCE.STUDY["liet_anchored_aa_schedule"].overrides)
     assert (cfg["loss"]["aa_start"], cfg["loss"]["aa_ramp"], cfg["loss"]["anchor"]) == (250, 250, 100)
     assert _config("liet", REPRODUCE.STUDY["liet_anchored_aa_ratio"].overrides)["loss"]["aa_mode"] == "ratio"
+    cfg = _config("liet", REPRODUCE.STUDY["liet_anchored_aa_schedule_no_in"].overrides)
+    assert (cfg["loss"]["aa_start"], cfg["loss"]["aa_ramp"]) == (250, 250)
+    assert cfg["loss"]["instance_norm"] is False and cfg["loss"]["anchor"] == 100
     cfg = _config("liet", REPRODUCE.STUDY["liet_anchored_no_aa"].overrides)
     assert cfg["loss"]["aa"] == 0 and cfg["loss"]["anchor"] == 100
     assert cfg["loss"]["aa_masked_statistics"] is True
