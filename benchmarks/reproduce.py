@@ -159,6 +159,9 @@ ENTRIES: list[Entry] = [
     _anchored("liet_anchored_aa_ratio", ["loss.aa_mode=ratio"]),
     _anchored("liet_anchored_aa_flat", ["loss.aa_mode=flat"]),
     _anchored("liet_anchored_anchor300", ["loss.anchor=300"]),
+    # ... and with an anchor that sets x_RL's brightness: not instance-normalised, x_RL decoded
+    # to linear light like the LiDAR (lidar_gamma, which L_AA's comparison takes too)
+    _anchored("liet_anchored_abs_anchor", ["loss.anchor_normalize=false", "loss.lidar_gamma=2.2"]),
     *(_entry(f"liet_anchored_without_{item.split('=', 1)[0].split('.')[-1]}", "liet",
              _without(item), "anchored_ablations", base="liet_anchored")
       for item in ANCHORED if item not in PAPER_LIDAR_PATH),

@@ -77,6 +77,9 @@ def test_the_anchored_settings_are_one_list_shared_by_every_anchored_entry():
     cfg = _config("liet", REPRODUCE.STUDY["liet_anchored_aa_schedule_no_in"].overrides)
     assert (cfg["loss"]["aa_start"], cfg["loss"]["aa_ramp"]) == (250, 250)
     assert cfg["loss"]["instance_norm"] is False and cfg["loss"]["anchor"] == 100
+    cfg = _config("liet", REPRODUCE.STUDY["liet_anchored_abs_anchor"].overrides)
+    assert cfg["loss"]["anchor_normalize"] is False and cfg["loss"]["lidar_gamma"] == 2.2
+    assert cfg["loss"]["anchor"] == 100 and cfg["loss"]["instance_norm"] is True
     cfg = _config("liet", REPRODUCE.STUDY["liet_anchored_no_aa"].overrides)
     assert cfg["loss"]["aa"] == 0 and cfg["loss"]["anchor"] == 100
     assert cfg["loss"]["aa_masked_statistics"] is True
